@@ -1,0 +1,2 @@
+//! asfm-factor (being written)
+pub mod scaled_ortho;

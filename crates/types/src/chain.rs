@@ -1,0 +1,155 @@
+//! Outputs of the merge and chain stages.
+
+use crate::{Artifact, ArtifactKind, RigidBodies, Segmentation, ValidationError, ensure};
+use serde::{Deserialize, Serialize};
+
+/// The outcome of one merge trial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MergeDecision {
+    /// The union's normalized cost was below γc × the mean of the two: merged.
+    Merged,
+    /// Rejected: the union does not move rigidly.
+    Rejected,
+    /// The union could not be optimized (no common frames, too few points).
+    Failed,
+}
+
+/// One pair tried by the merge stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MergeTrial {
+    /// Merge round (0-based).
+    pub round: u32,
+    /// First component (index in that round's segmentation).
+    pub a: usize,
+    /// Second component.
+    pub b: usize,
+    /// Which adjacency matrix nominated the pair (`rotation`, `translation`, `centroid`, `min_distance`).
+    pub nominated_by: String,
+    /// Normalized cost of `a` alone.
+    pub cost_a: f64,
+    /// Normalized cost of `b` alone.
+    pub cost_b: f64,
+    /// Normalized cost of the union (NaN when it failed).
+    pub cost_union: f64,
+    /// The threshold γc × mean(cost_a, cost_b).
+    pub threshold: f64,
+    /// What was decided.
+    pub decision: MergeDecision,
+}
+
+/// The merge artifact: the merged segmentation, its rigid bodies and the log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Merged {
+    /// Labels after merging (components).
+    pub segmentation: Segmentation,
+    /// One rigid body per component.
+    pub bodies: RigidBodies,
+    /// Every trial, in order.
+    pub log: Vec<MergeTrial>,
+}
+
+impl Artifact for Merged {
+    const KIND: ArtifactKind = ArtifactKind::Merged;
+
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.segmentation.validate().map_err(|e| {
+            ValidationError::new(Self::KIND, format!("segmentation.{}", e.field), e.problem)
+        })?;
+        self.bodies
+            .validate()
+            .map_err(|e| ValidationError::new(Self::KIND, format!("bodies.{}", e.field), e.problem))
+    }
+
+    fn summary(&self) -> Vec<String> {
+        let merged = self
+            .log
+            .iter()
+            .filter(|t| t.decision == MergeDecision::Merged)
+            .count();
+        let mut lines = self.segmentation.summary();
+        lines.push(format!(
+            "merge trials: {}, merges: {merged}",
+            self.log.len()
+        ));
+        lines
+    }
+}
+
+/// One edge of the kinematic tree.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChainEdge {
+    /// Parent component.
+    pub parent: usize,
+    /// Child component.
+    pub child: usize,
+    /// Mean closest distance between the two over common frames, units.
+    pub weight: f64,
+}
+
+/// The kinematic tree over merged components (minimum spanning tree rooted at the main body).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KinematicChain {
+    /// Number of components (merged segments).
+    pub components: usize,
+    /// The root component (main body).
+    pub root: usize,
+    /// Parent of every component; `None` for the root and for isolated components.
+    pub parent: Vec<Option<usize>>,
+    /// Tree edges, parent before child, in breadth-first order from the root.
+    pub edges: Vec<ChainEdge>,
+    /// Components that share no frame with any other and are left out of the tree.
+    pub isolated: Vec<usize>,
+}
+
+impl Artifact for KinematicChain {
+    const KIND: ArtifactKind = ArtifactKind::Chain;
+
+    fn validate(&self) -> Result<(), ValidationError> {
+        let k = Self::KIND;
+        let n = self.components;
+        ensure(
+            self.parent.len() == n,
+            k,
+            || "parent".into(),
+            || format!("has {} entries for {n} components", self.parent.len()),
+        )?;
+        ensure(
+            self.root < n.max(1),
+            k,
+            || "root".into(),
+            || format!("is {} of {n}", self.root),
+        )?;
+        for (i, e) in self.edges.iter().enumerate() {
+            ensure(
+                e.parent < n && e.child < n && e.parent != e.child,
+                k,
+                || format!("edges[{i}]"),
+                || "names a component that does not exist".into(),
+            )?;
+            ensure(
+                self.parent[e.child] == Some(e.parent),
+                k,
+                || format!("edges[{i}]"),
+                || "disagrees with `parent`".into(),
+            )?;
+        }
+        Ok(())
+    }
+
+    fn summary(&self) -> Vec<String> {
+        let mut lines = vec![format!(
+            "components: {}, root: {}, joints: {}, isolated: {:?}",
+            self.components,
+            self.root,
+            self.edges.len(),
+            self.isolated
+        )];
+        for e in &self.edges {
+            lines.push(format!(
+                "  {} -> {} (distance {:.3})",
+                e.parent, e.child, e.weight
+            ));
+        }
+        lines
+    }
+}
