@@ -1,1 +1,99 @@
-fn main() {}
+//! `asfm`: the command line. It only parses arguments, reads and writes files through
+//! asfm-io / asfm-pipeline, and prints; every algorithm lives in a library crate.
+//!
+//! Exit codes: 0 success, 1 failure (a one-paragraph message, no backtrace), 2 usage.
+
+mod commands;
+mod progress;
+mod table;
+
+use clap::{Parser, Subcommand};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+/// Recover an articulated model (parts, shapes, kinematic tree, joints) from 2D feature tracks.
+#[derive(Debug, Parser)]
+#[command(name = "asfm", version, about, propagate_version = true)]
+struct Cli {
+    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    /// Only errors; no progress bars.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the pipeline (default: the nominal satellite, NMC, θ = 0, seed 1, into runs/default).
+    Run(commands::RunArgs),
+    /// Rerun one stage alone on the cached inputs of a run folder.
+    Stage(commands::StageArgs),
+    /// Print the header and a summary of any artifact file.
+    Inspect {
+        /// The artifact file.
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the configuration.
+    Config {
+        /// The full default configuration as commented TOML.
+        #[arg(long)]
+        default: bool,
+        /// A configuration file to resolve and print.
+        #[arg(long, conflicts_with = "default")]
+        config: Option<PathBuf>,
+        /// `stage.key=value` overrides.
+        #[arg(long = "set", value_name = "STAGE.KEY=VALUE")]
+        sets: Vec<String>,
+    },
+}
+
+fn init_logging(verbose: u8, quiet: bool) {
+    use tracing_subscriber::EnvFilter;
+    let level = if quiet {
+        "error"
+    } else {
+        match verbose {
+            0 => "warn",
+            1 => "info",
+            _ => "debug",
+        }
+    };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(level));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .try_init();
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return std::process::ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    init_logging(cli.verbose, cli.quiet);
+    let result = match cli.command {
+        Command::Run(args) => commands::run(args, cli.quiet),
+        Command::Stage(args) => commands::stage(args, cli.quiet),
+        Command::Inspect { file, json } => commands::inspect(&file, json),
+        Command::Config { default, config, sets } => commands::config(default, config.as_deref(), &sets),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("error: {}", chain.join(": "));
+            std::process::ExitCode::from(1)
+        }
+    }
+}

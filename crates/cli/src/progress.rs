@@ -1,0 +1,75 @@
+//! indicatif progress bars behind the pipeline's `Reporter` and the stages' `Progress`.
+
+use asfm_pipeline::{Reporter, StageName, StageOutcome, StageStatus};
+use asfm_types::Progress;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::sync::Mutex;
+
+/// One bar at a time: stages report units of work one after another.
+pub struct Bars {
+    bar: Mutex<Option<ProgressBar>>,
+    quiet: bool,
+}
+
+impl Bars {
+    pub fn new(quiet: bool) -> Self {
+        Self { bar: Mutex::new(None), quiet }
+    }
+}
+
+impl Progress for Bars {
+    fn start(&self, what: &str, total: u64) {
+        if self.quiet {
+            return;
+        }
+        let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+        bar.set_style(
+            ProgressStyle::with_template("{prefix:>24} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar.set_prefix(what.to_string());
+        if let Ok(mut slot) = self.bar.lock() {
+            if let Some(old) = slot.replace(bar) {
+                old.finish_and_clear();
+            }
+        }
+    }
+    fn advance(&self, steps: u64) {
+        if let Ok(slot) = self.bar.lock() {
+            if let Some(b) = slot.as_ref() {
+                b.inc(steps);
+            }
+        }
+    }
+    fn message(&self, text: &str) {
+        if let Ok(slot) = self.bar.lock() {
+            if let Some(b) = slot.as_ref() {
+                b.set_message(text.to_string());
+            }
+        }
+    }
+    fn finish(&self) {
+        if let Ok(mut slot) = self.bar.lock() {
+            if let Some(b) = slot.take() {
+                b.finish_and_clear();
+            }
+        }
+    }
+}
+
+impl Reporter for Bars {
+    fn progress(&self, _stage: StageName) -> &dyn Progress {
+        self
+    }
+    fn finished(&self, outcome: &StageOutcome) {
+        self.finish();
+        let status = match outcome.status {
+            StageStatus::Ran => "ran",
+            StageStatus::Cached => "cached",
+            StageStatus::Oracle => "oracle",
+            StageStatus::Imported => "imported",
+        };
+        tracing::info!("{:<10} {:<8} {:>8.2} s", outcome.stage.as_str(), status, outcome.time_s);
+    }
+}

@@ -1,0 +1,40 @@
+//! `asfm inspect`: the header and a summary of any artifact.
+
+use crate::container::{Error, Header, verified};
+use asfm_types::{
+    Artifact, ArtifactKind, ArticulatedModel, Evaluation, Factorization, GroundTruth, KinematicChain,
+    Merged, Observations, RaySpace, RigidBodies, Segmentation,
+};
+use std::path::Path;
+
+/// What `inspect` found.
+#[derive(Debug, Clone)]
+pub struct InspectReport {
+    /// The checked header.
+    pub header: Header,
+    /// The artifact's own summary lines.
+    pub summary: Vec<String>,
+}
+
+/// Reads any artifact file, checks it fully (header, checksums, decoding, validation) and
+/// summarizes it.
+pub fn inspect(path: &Path) -> Result<InspectReport, Error> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), action: "reading", source })?;
+    let (header, _) = verified(&bytes, path)?;
+    fn sum<A: Artifact>(bytes: &[u8], path: &Path) -> Result<Vec<String>, Error> {
+        crate::decode::<A>(bytes, path).map(|(_, a)| a.summary())
+    }
+    let summary = match header.kind {
+        ArtifactKind::Observations => sum::<Observations>(&bytes, path)?,
+        ArtifactKind::Truth => sum::<GroundTruth>(&bytes, path)?,
+        ArtifactKind::RaySpace => sum::<RaySpace>(&bytes, path)?,
+        ArtifactKind::Segmentation => sum::<Segmentation>(&bytes, path)?,
+        ArtifactKind::Rigid => sum::<RigidBodies>(&bytes, path)?,
+        ArtifactKind::Merged => sum::<Merged>(&bytes, path)?,
+        ArtifactKind::Chain => sum::<KinematicChain>(&bytes, path)?,
+        ArtifactKind::Model => sum::<ArticulatedModel>(&bytes, path)?,
+        ArtifactKind::Evaluation => sum::<Evaluation>(&bytes, path)?,
+        ArtifactKind::Factor => sum::<Factorization>(&bytes, path)?,
+    };
+    Ok(InspectReport { header, summary })
+}
