@@ -1,0 +1,31 @@
+# Recipes only chain CLI or cargo calls; every piece of logic lives in the crates.
+
+# the default pipeline on the nominal satellite
+run *ARGS:
+    cargo run --release -p asfm -- run {{ARGS}}
+
+# rerun one stage of a run folder
+stage NAME RUN *ARGS:
+    cargo run --release -p asfm -- stage {{NAME}} --run {{RUN}} {{ARGS}}
+
+# the tests (the README's command)
+test:
+    cargo test --workspace
+
+# what CI checks
+check:
+    cargo fmt --all -- --check
+    cargo clippy --workspace --all-targets -- -D warnings
+    cargo test --workspace
+
+# criterion benches of every crate
+bench:
+    cargo bench --workspace
+
+# regenerate the committed fixtures
+fixtures:
+    cargo run --release -p asfm -- run --out fixtures/small --set sim.points=300 --set sim.frames=30 --until sim
+
+# the seed's experiments
+sweep PRESET OUT *ARGS:
+    cargo run --release -p asfm -- sweep --preset {{PRESET}} --out {{OUT}} {{ARGS}}
