@@ -120,8 +120,15 @@ pub fn stage(args: StageArgs, quiet: bool) -> Result<()> {
 }
 
 /// `asfm inspect`.
-pub fn inspect(file: &Path, json: bool) -> Result<()> {
-    let report = asfm_io::inspect(file)?;
+pub fn inspect(file: &Path, json: bool, kind: Option<&str>) -> Result<()> {
+    let expected = match kind {
+        Some(k) => Some(asfm_types::ArtifactKind::from_name(k).ok_or_else(|| {
+            let names: Vec<_> = asfm_types::ArtifactKind::ALL.iter().map(|k| k.name()).collect();
+            anyhow::anyhow!("--kind {k}: not an artifact kind; the kinds are {}", names.join(", "))
+        })?),
+        None => None,
+    };
+    let report = asfm_io::inspect(file, expected)?;
     let h = &report.header;
     let p = &h.provenance;
     if json {

@@ -38,6 +38,10 @@ enum Command {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+        /// Fail unless the file holds this kind (observations, truth, rayspace, segmentation,
+        /// rigid, merged, chain, model, evaluation, factor).
+        #[arg(long)]
+        kind: Option<String>,
     },
     /// Print the configuration.
     Config {
@@ -85,7 +89,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Run(args) => commands::run(args, cli.quiet),
         Command::Stage(args) => commands::stage(args, cli.quiet),
-        Command::Inspect { file, json } => commands::inspect(&file, json),
+        Command::Inspect { file, json, kind } => commands::inspect(&file, json, kind.as_deref()),
         Command::Config { default, config, sets } => commands::config(default, config.as_deref(), &sets),
     };
     match result {

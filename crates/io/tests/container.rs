@@ -278,8 +278,9 @@ fn every_damage_is_named_and_none_panics() {
     assert!(matches!(e, Error::Invalid { .. }) && e.to_string().contains("labels[0]"), "{e}");
 
     // inspect reports the same failures without knowing the kind in advance.
-    assert!(matches!(inspect(&truncated), Err(Error::Truncated { .. })));
-    assert!(inspect(&other).is_ok());
+    assert!(matches!(inspect(&truncated, None), Err(Error::Truncated { .. })));
+    assert!(inspect(&other, None).is_ok());
+    assert!(matches!(inspect(&other, Some(ArtifactKind::Model)), Err(Error::WrongKind { .. })));
 }
 
 /// Every prefix and every single-byte corruption of a file is an error, never a panic.

@@ -25,7 +25,7 @@ pub(crate) fn produce(stage: StageName, store: &mut Store, provenance: &Provenan
             Ok(vec![("rayspace", store.put("rayspace", out, provenance)?)])
         }
         StageName::Segment => {
-            let out = asfm_metrics::oracle_segmentation(truth).map_err(|e| bad(&e))?;
+            let out = asfm_metrics::oracle_segmentation(truth);
             Ok(vec![("segmentation", store.put("segmentation", out, provenance)?)])
         }
         StageName::Rigid => {
@@ -33,17 +33,15 @@ pub(crate) fn produce(stage: StageName, store: &mut Store, provenance: &Provenan
             Ok(vec![("rigid", store.put("rigid", out, provenance)?)])
         }
         StageName::Merge => {
-            let segmentation = asfm_metrics::oracle_segmentation(truth).map_err(|e| bad(&e))?;
-            let bodies = asfm_metrics::oracle_rigid(truth, observations).map_err(|e| bad(&e))?;
-            let out = Merged { segmentation, bodies, log: vec![] };
+            let out = asfm_metrics::oracle_merged(truth, observations).map_err(|e| bad(&e))?;
             Ok(vec![("merged", store.put("merged", out, provenance)?)])
         }
         StageName::Chain => {
-            let out = asfm_metrics::oracle_chain(truth).map_err(|e| bad(&e))?;
+            let out = asfm_metrics::oracle_chain(truth);
             Ok(vec![("chain", store.put("chain", out, provenance)?)])
         }
         StageName::Articulate => {
-            let out = asfm_metrics::oracle_model(truth, observations).map_err(|e| bad(&e))?;
+            let out = asfm_metrics::oracle_model(truth).map_err(|e| bad(&e))?;
             Ok(vec![("model", store.put("model", out, provenance)?)])
         }
         _ => Err(Error::Usage(format!("stage `{stage}` has no oracle"))),

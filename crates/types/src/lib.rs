@@ -128,6 +128,11 @@ impl ArtifactKind {
         Self::ALL.into_iter().find(|k| k.code() == code)
     }
 
+    /// The kind whose [`ArtifactKind::name`] is `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     /// The lowercase name used in file names and messages (`observations`, `truth`, ...).
     pub fn name(self) -> &'static str {
         match self {
