@@ -1,0 +1,162 @@
+//! Writing run results for other tools. Every function returns the bytes; the caller writes.
+
+use asfm_types::{ArticulatedModel, GroundTruth, JointKind, Observations};
+use std::fmt::Write;
+
+/// `frame,point,u,v`: one row per sighting, in the import format (frame index, point id).
+pub fn tracks_csv(obs: &Observations) -> String {
+    let mut out = String::from("frame,point,u,v\n");
+    for f in 0..obs.frames() {
+        for (p, uv) in obs.tracks.frame(f) {
+            let _ = writeln!(out, "{f},{},{},{}", obs.point_ids[p], uv[0], uv[1]);
+        }
+    }
+    out
+}
+
+/// The cameras in the import format, or `None` when the observations have none. Floats are
+/// written in Rust's shortest round-trip form, so export then import is exact.
+pub fn cameras_csv(obs: &Observations) -> Option<String> {
+    let cams = obs.cameras.as_ref()?;
+    let sun = cams.iter().all(|c| c.sun_in_w.is_some());
+    let mut out = String::from("frame,time_s,px,py,pz,qw,qx,qy,qz,fx,fy,cx,cy,width,height");
+    out.push_str(if sun { ",sx,sy,sz\n" } else { "\n" });
+    for (f, c) in cams.iter().enumerate() {
+        let t = c.w_from_cam.translation.vector;
+        let q = c.w_from_cam.rotation.quaternion();
+        let i = &c.intrinsics;
+        let _ = write!(
+            out,
+            "{f},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            c.time_s, t.x, t.y, t.z, q.w, q.i, q.j, q.k, i.fx, i.fy, i.cx, i.cy, i.width, i.height
+        );
+        if let (true, Some(s)) = (sun, c.sun_in_w) {
+            let _ = write!(out, ",{},{},{}", s.x, s.y, s.z);
+        }
+        out.push('\n');
+    }
+    Some(out)
+}
+
+/// `point,part`: the truth's part of every point.
+pub fn labels_csv(obs: &Observations, truth: &GroundTruth) -> String {
+    let mut out = String::from("point,part\n");
+    for (p, part) in truth.point_part.iter().enumerate() {
+        let _ = writeln!(out, "{},{part}", obs.point_ids.get(p).copied().unwrap_or(p as u64));
+    }
+    out
+}
+
+/// `frame,joint,angle`: every joint's value per frame (radians, or units for prismatic).
+pub fn joints_csv(model: &ArticulatedModel) -> String {
+    let mut out = String::from("frame,joint,kind,angle,observed\n");
+    for (j, joint) in model.joints.iter().enumerate() {
+        for (f, a) in joint.angles.iter().enumerate() {
+            let kind = match joint.kind {
+                JointKind::Revolute => "revolute",
+                JointKind::Prismatic => "prismatic",
+                JointKind::Rigid => "rigid",
+            };
+            let _ = writeln!(out, "{f},{j},{kind},{a},{}", joint.observed[f] as u8);
+        }
+    }
+    out
+}
+
+/// The trajectory matrix as an F × P × 2 `.npy` array of pixels, NaN where unseen.
+pub fn trajectory_npy(obs: &Observations) -> Result<Vec<u8>, String> {
+    let (f, p) = (obs.frames(), obs.points());
+    let mut a = ndarray::Array3::<f64>::from_elem((f, p, 2), f64::NAN);
+    for fi in 0..f {
+        for (pi, uv) in obs.tracks.frame(fi) {
+            a[[fi, pi, 0]] = uv[0];
+            a[[fi, pi, 1]] = uv[1];
+        }
+    }
+    npy_bytes(&a)
+}
+
+/// The recovered points in w per frame as an F × P × 3 `.npy` array, NaN for points the model
+/// does not hold.
+pub fn points_npy(model: &ArticulatedModel, points: usize) -> Result<Vec<u8>, String> {
+    let f = model.w_from_part.len();
+    let mut a = ndarray::Array3::<f64>::from_elem((f, points, 3), f64::NAN);
+    for (pi, part) in model.parts.iter().enumerate() {
+        for (k, &p) in part.points.iter().enumerate() {
+            if p >= points {
+                continue;
+            }
+            for fi in 0..f {
+                let x = model.w_from_part[fi][pi] * part.shape_in_part[k];
+                a[[fi, p, 0]] = x.x;
+                a[[fi, p, 1]] = x.y;
+                a[[fi, p, 2]] = x.z;
+            }
+        }
+    }
+    npy_bytes(&a)
+}
+
+/// Joint angles as a J × F `.npy` array.
+pub fn angles_npy(model: &ArticulatedModel) -> Result<Vec<u8>, String> {
+    let f = model.w_from_part.len();
+    let mut a = ndarray::Array2::<f64>::zeros((model.joints.len(), f));
+    for (j, joint) in model.joints.iter().enumerate() {
+        for (fi, v) in joint.angles.iter().enumerate().take(f) {
+            a[[j, fi]] = *v;
+        }
+    }
+    npy_bytes(&a)
+}
+
+fn npy_bytes<A: ndarray_npy::WritableElement, D: ndarray::Dimension>(a: &ndarray::Array<A, D>) -> Result<Vec<u8>, String> {
+    use ndarray_npy::WriteNpyExt;
+    let mut buf = Vec::new();
+    a.write_npy(&mut buf).map_err(|e| e.to_string())?;
+    Ok(buf)
+}
+
+/// A colour per part (a qualitative palette that repeats after 12).
+pub fn part_colour(part: usize) -> [u8; 3] {
+    const PALETTE: [[u8; 3]; 12] = [
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [214, 39, 40],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [127, 127, 127],
+        [188, 189, 34],
+        [23, 190, 207],
+        [57, 59, 121],
+        [173, 73, 74],
+    ];
+    PALETTE[part % PALETTE.len()]
+}
+
+/// The recovered points of frame `frame` as an ASCII PLY point cloud coloured by part.
+pub fn ply(model: &ArticulatedModel, frame: usize) -> Result<String, String> {
+    if frame >= model.w_from_part.len() {
+        return Err(format!("frame {frame} is outside the model's {} frames", model.w_from_part.len()));
+    }
+    let n: usize = model.parts.iter().map(|p| p.points.len()).sum();
+    let mut out = format!(
+        "ply\nformat ascii 1.0\ncomment asfm recovered points, frame {frame}\nelement vertex {n}\n\
+         property double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n\
+         property int part\nend_header\n"
+    );
+    for (pi, part) in model.parts.iter().enumerate() {
+        let [r, g, b] = part_colour(pi);
+        for s in &part.shape_in_part {
+            let x = model.w_from_part[frame][pi] * s;
+            let _ = writeln!(out, "{} {} {} {r} {g} {b} {pi}", x.x, x.y, x.z);
+        }
+    }
+    Ok(out)
+}
+
+/// The model as pretty JSON.
+pub fn model_json(model: &ArticulatedModel) -> Result<String, String> {
+    serde_json::to_string_pretty(model).map_err(|e| e.to_string())
+}
