@@ -4,6 +4,7 @@
 //! Exit codes: 0 success, 1 failure (a one-paragraph message, no backtrace), 2 usage.
 
 mod commands;
+mod io_commands;
 mod progress;
 mod table;
 
@@ -43,6 +44,10 @@ enum Command {
         #[arg(long)]
         kind: Option<String>,
     },
+    /// Make a run folder from tracks (and cameras, labels) in CSV.
+    Import(io_commands::ImportArgs),
+    /// Write a run's results for other tools (csv, npy, ply, urdf, joints-csv, json).
+    Export(io_commands::ExportArgs),
     /// Print the configuration.
     Config {
         /// The full default configuration as commented TOML.
@@ -90,6 +95,8 @@ fn main() -> std::process::ExitCode {
         Command::Run(args) => commands::run(args, cli.quiet),
         Command::Stage(args) => commands::stage(args, cli.quiet),
         Command::Inspect { file, json, kind } => commands::inspect(&file, json, kind.as_deref()),
+        Command::Import(args) => io_commands::import(args),
+        Command::Export(args) => io_commands::export(args),
         Command::Config { default, config, sets } => commands::config(default, config.as_deref(), &sets),
     };
     match result {

@@ -160,3 +160,106 @@ pub fn ply(model: &ArticulatedModel, frame: usize) -> Result<String, String> {
 pub fn model_json(model: &ArticulatedModel) -> Result<String, String> {
     serde_json::to_string_pretty(model).map_err(|e| e.to_string())
 }
+
+/// A URDF description and its meshes (file name relative to the URDF → OBJ text).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Urdf {
+    /// The URDF XML.
+    pub urdf: String,
+    /// `meshes/part_<i>.obj` → its text.
+    pub meshes: Vec<(String, String)>,
+}
+
+/// The articulated model as URDF: a link per part whose visual mesh is the convex hull of its
+/// points, a joint per edge with its axis, origin and limits from the recovered range.
+///
+/// URDF rotates a child link about its joint frame's origin, so each child link's frame is
+/// its part frame moved to the joint location `J_c` (the orientation is the part's). The
+/// joint origin is then the parent link → child link transform at joint value 0, computed from
+/// the model's poses at the first frame where the joint is observed.
+pub fn urdf(model: &ArticulatedModel, name: &str) -> Result<Urdf, String> {
+    use asfm_types::geom::{Iso3, P3, V3};
+    if model.w_from_part.is_empty() {
+        return Err("the model has no frames".into());
+    }
+    let n = model.parts.len();
+    // link_from_part per part: a shift so the link origin sits on the joint to its parent.
+    let mut link_from_part = vec![Iso3::identity(); n];
+    for j in &model.joints {
+        if j.kind == JointKind::Revolute {
+            link_from_part[j.child] = Iso3::translation(-j.location_in_child.x, -j.location_in_child.y, -j.location_in_child.z);
+        }
+    }
+    let mut out = format!("<?xml version=\"1.0\"?>\n<!-- written by asfm {} -->\n<robot name=\"{name}\">\n", env!("CARGO_PKG_VERSION"));
+    let mut meshes = vec![];
+    for (pi, part) in model.parts.iter().enumerate() {
+        let pts: Vec<P3> = part.shape_in_part.iter().map(|p| link_from_part[pi] * p).collect();
+        let [r, g, b] = part_colour(pi);
+        let _ = writeln!(out, "  <link name=\"part_{pi}\">");
+        if let Some(obj) = hull_obj(&pts) {
+            let file = format!("meshes/part_{pi}.obj");
+            let _ = writeln!(
+                out,
+                "    <visual>\n      <geometry><mesh filename=\"{file}\"/></geometry>\n      <material name=\"part_{pi}\"><color rgba=\"{} {} {} 1\"/></material>\n    </visual>",
+                r as f64 / 255.0,
+                g as f64 / 255.0,
+                b as f64 / 255.0
+            );
+            meshes.push((file, obj));
+        }
+        let _ = writeln!(out, "  </link>");
+    }
+    for (ji, j) in model.joints.iter().enumerate() {
+        let f = j.observed.iter().position(|o| *o).unwrap_or(0).min(model.w_from_part.len() - 1);
+        let q = j.angles.get(f).copied().unwrap_or(0.0);
+        let w = &model.w_from_part[f];
+        let parent_link_from_child_link =
+            link_from_part[j.parent] * w[j.parent].inverse() * w[j.child] * link_from_part[j.child].inverse();
+        let axis = V3::from(j.axis_in_child).normalize();
+        let (kind, origin) = match j.kind {
+            JointKind::Revolute => {
+                let undo = Iso3::rotation(-axis * q);
+                ("revolute", parent_link_from_child_link * undo)
+            }
+            JointKind::Prismatic => ("prismatic", parent_link_from_child_link * Iso3::translation(-axis.x * q, -axis.y * q, -axis.z * q)),
+            JointKind::Rigid => ("fixed", parent_link_from_child_link),
+        };
+        let t = origin.translation.vector;
+        let (roll, pitch, yaw) = origin.rotation.euler_angles();
+        let observed: Vec<f64> = j.angles.iter().zip(&j.observed).filter(|(_, o)| **o).map(|(a, _)| *a).collect();
+        let lo = observed.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = observed.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let _ = writeln!(out, "  <joint name=\"joint_{ji}\" type=\"{kind}\">");
+        let _ = writeln!(out, "    <parent link=\"part_{}\"/>\n    <child link=\"part_{}\"/>", j.parent, j.child);
+        let _ = writeln!(out, "    <origin xyz=\"{} {} {}\" rpy=\"{roll} {pitch} {yaw}\"/>", t.x, t.y, t.z);
+        if j.kind != JointKind::Rigid {
+            let _ = writeln!(out, "    <axis xyz=\"{} {} {}\"/>", axis.x, axis.y, axis.z);
+            let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+            let _ = writeln!(out, "    <limit lower=\"{lo}\" upper=\"{hi}\" effort=\"0\" velocity=\"0\"/>");
+        }
+        let _ = writeln!(out, "  </joint>");
+    }
+    out.push_str("</robot>\n");
+    Ok(Urdf { urdf: out, meshes })
+}
+
+/// The convex hull of `points` as Wavefront OBJ text; `None` when it has no volume.
+fn hull_obj(points: &[asfm_types::geom::P3]) -> Option<String> {
+    use parry3d_f64::math::Vector3 as PVec;
+    if points.len() < 4 {
+        return None;
+    }
+    let pts: Vec<PVec> = points.iter().map(|p| PVec::new(p.x, p.y, p.z)).collect();
+    let (verts, tris) = parry3d_f64::transformation::try_convex_hull(&pts).ok()?;
+    if verts.len() < 4 {
+        return None;
+    }
+    let mut obj = String::from("# convex hull of a part's points, written by asfm\n");
+    for v in &verts {
+        let _ = writeln!(obj, "v {} {} {}", v.x, v.y, v.z);
+    }
+    for t in &tris {
+        let _ = writeln!(obj, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
+    }
+    Some(obj)
+}

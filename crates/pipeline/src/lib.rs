@@ -30,6 +30,7 @@
 mod config;
 mod dispatch;
 mod figures;
+mod import;
 mod manifest;
 mod oracle;
 mod runner;
@@ -37,6 +38,7 @@ mod stage;
 
 pub use config::Config;
 pub use figures::evaluation_json;
+pub use import::import;
 pub use manifest::{Manifest, StageRecord, StageStatus};
 pub use runner::{Reporter, RunOptions, RunReport, Silent, StageOutcome, artifact_path, cache_key, run};
 pub use stage::{ArtifactName, StageName};
