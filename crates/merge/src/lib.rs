@@ -1,1 +1,308 @@
-//! asfm-merge
+//! # asfm-merge: combine over-segmented parts (seed 001 "Combine segments")
+//!
+//! **Takes** the observations, the ray space, the (deliberately over-) segmentation and one
+//! rigid body per segment (`rigid.asfm`). **Gives** [`asfm_types::Merged`] (`merged.asfm`): the
+//! merged segmentation (components), one rigid body per component and the merge log (every
+//! pair tried, which adjacency matrix nominated it, the costs, the threshold and the decision).
+//!
+//! **Implements** seed 001 "Combine segments" (eq. 11 and the text around it): four N × N
+//! adjacency matrices compare the bodies over their common frames ([`adjacency`]); for every
+//! segment the two closest in each matrix are tried by rigid-body optimization of the union
+//! (seed eq. 5, asfm-rigid called as a library); the pair is merged when the union's normalized
+//! cost is below γc = 200 % of the mean of the two segments' costs; the matrices are recomputed
+//! and this repeats until no pair merges.
+//!
+//! **Our choices** where the seed is silent (docs/method/merge.md):
+//! - the four matrices: spread of the relative rotation (mean squared geodesic distance to its
+//!   chordal mean), spread of the other body's origin in the first body's frame, mean centroid
+//!   distance, minimum inlier point distance (over at most `distance_frames` evenly spaced
+//!   common frames); pairs with fewer than `min_common_frames` common frames are never tried;
+//! - all nominated pairs of a round are fitted in parallel, then accepted in increasing order of
+//!   `cost_union / threshold`, each component at most once per round (a passing pair whose
+//!   partner merged elsewhere is logged `Superseded` and meets the union next round); this is
+//!   the seed's "merge, recompute, repeat" batched for speed, and deterministic;
+//! - a pair tried and not merged is cached by the input segments of both sides and never tried
+//!   again unless one side changes;
+//! - trials use a reduced-effort rigid parameter set ([`Params::trial_rigid`]); each union that
+//!   survives is refitted once with the full set ([`Params::rigid`]) at the end;
+//! - the compared cost ([`MergeCost`]) is asfm-rigid's normalized cost by default; two
+//!   experimental alternatives count the points the optimizer rejected (its inlier-only cost
+//!   can let a large segment swallow a small foreign one by rejecting its points);
+//! - the union holding the main body is fitted with `fixed_in_world`;
+//! - segments the rigid stage could not solve take no part: their points are unlabeled.
+//!
+//! The decision logic runs against the [`Fitter`] trait ([`merge_with`]), so it is testable
+//! with any optimizer; [`run`] uses asfm-rigid.
+//!
+//! ```
+//! use asfm_types::{NoProgress, Segmentation};
+//! // A small fly-by; the true parts as segments, the main body cut in two interleaved halves.
+//! let sim = asfm_sim::Params { route: asfm_sim::Route::Flyby, frames: 20, points: 400,
+//!     ..asfm_sim::Params::default() };
+//! let scene = asfm_sim::run(&asfm_sim::Input::default(), &sim, &NoProgress).unwrap();
+//! let (obs, truth) = (&scene.observations, &scene.truth);
+//! let parts = truth.parts.len();
+//! let labels = (0..obs.points())
+//!     .map(|p| match truth.point_part[p] {
+//!         0 if p % 2 == 1 => Some(parts), // the second half of the main body
+//!         part => Some(part),
+//!     })
+//!     .collect();
+//! let seg = Segmentation { labels, segments: parts + 1, main_body: Some(0), method: "example".into() };
+//! let rs = asfm_rayspace::run(&asfm_rayspace::Input { observations: obs },
+//!     &asfm_rayspace::Params::default(), &NoProgress).unwrap();
+//! let rigid_params = asfm_rigid::Params { init_seeds: 200, ..asfm_rigid::Params::default() };
+//! let rigid = asfm_rigid::run(&asfm_rigid::Input { observations: obs, rayspace: &rs,
+//!     segmentation: &seg }, &rigid_params, &NoProgress).unwrap();
+//! let params = asfm_merge::Params { rigid: rigid_params.clone(),
+//!     trial_rigid: asfm_rigid::Params { max_rounds: 5, ..rigid_params },
+//!     ..asfm_merge::Params::default() };
+//! let merged = asfm_merge::run(&asfm_merge::Input { observations: obs, rayspace: &rs,
+//!     segmentation: &seg, rigid: &rigid }, &params, &NoProgress).unwrap();
+//! // The two halves of the main body are one rigid body: they merge.
+//! let main = merged.segmentation.main_body.unwrap();
+//! let halves: Vec<_> = (0..2).map(|p| merged.segmentation.labels[truth.point_part.iter()
+//!     .enumerate().position(|(q, &part)| part == 0 && q % 2 == p).unwrap()]).collect();
+//! assert_eq!(halves, vec![Some(main), Some(main)]);
+//! assert!(merged.segmentation.segments < seg.segments);
+//! ```
+#![deny(missing_docs)]
+
+pub mod adjacency;
+pub mod fitter;
+mod process;
+
+pub use fitter::{Effort, Fitter};
+pub use process::merge_with;
+
+use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmentation};
+use serde::{Deserialize, Serialize};
+
+/// Bump when the output changes for the same input.
+pub const STAGE_VERSION: u32 = 1;
+
+/// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
+#[cfg(feature = "rigid")]
+pub use asfm_rigid::Params as RigidParams;
+
+/// Placeholder for asfm-rigid's `Params` while that crate is not built in (feature `rigid`).
+#[cfg(not(feature = "rigid"))]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RigidParams {}
+
+/// The reduced-effort rigid parameters of the merge trials.
+#[cfg(not(feature = "rigid"))]
+fn trial_rigid_default() -> RigidParams {
+    RigidParams {}
+}
+
+/// The reduced-effort rigid parameters of the merge trials: asfm-rigid's defaults with 500
+/// instead of 5 000 initialization seeds and at most 5 instead of 20 rounds of 100
+/// Levenberg-Marquardt iterations (λrb adaptation and outlier rejection unchanged).
+#[cfg(feature = "rigid")]
+pub fn trial_rigid_default() -> RigidParams {
+    RigidParams {
+        init_seeds: 500,
+        max_rounds: 5,
+        ..RigidParams::default()
+    }
+}
+
+/// Which cost of a fitted body the merge test compares (γc × the mean of the two).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MergeCost {
+    /// Experimental: each side must stay explained. With `c(X on S)` the median over the points
+    /// S of body X's squared per-point reprojection RMS, the pair merges when both
+    /// `c(union on a) / c(a on a)` and `c(union on b) / c(b on b)` are below γc. The log's
+    /// `cost_a`, `cost_b` are `c(a on a)`, `c(b on b)`, `cost_union` the larger ratio and
+    /// `threshold` γc. Medians ignore a segment's own few foreign points; a small segment a
+    /// wrong union rejects as outliers makes its own side's ratio large.
+    PerSide,
+    /// The mean over all points, outliers included, of the squared per-point reprojection RMS
+    /// (pixels²). Experimental: the rigid optimizer rejects the points a wrong union cannot
+    /// explain as outliers, which hides them from its own cost; counting them keeps a small
+    /// moving segment from being swallowed by a large one.
+    AllPoints,
+    /// The default (seed 001, issue 7): `asfm_rigid::normalized_cost`, total cost (inliers
+    /// only) per scalar residual, compared with γc × the mean of the two.
+    Normalized,
+}
+
+/// The artifacts merge reads.
+#[derive(Debug, Clone, Copy)]
+pub struct Input<'a> {
+    /// The tracks and cameras.
+    pub observations: &'a Observations,
+    /// Ray-space estimates (the rigid optimizer's translation init).
+    pub rayspace: &'a RaySpace,
+    /// The over-segmentation.
+    pub segmentation: &'a Segmentation,
+    /// One rigid body per segment.
+    pub rigid: &'a RigidBodies,
+}
+
+/// Parameters of the merge stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// γc: a pair merges when the union's normalized cost is below γc × the mean of the two
+    /// costs. Unitless, > 0. Default 2.0 (seed 001: 200 %).
+    pub gamma_c: f64,
+    /// How many closest components per adjacency matrix each component tries, ≥ 1. Default 2
+    /// (seed 001).
+    pub nearest_per_matrix: usize,
+    /// Pairs seen together in fewer frames have no adjacency and are never tried, ≥ 1.
+    /// Default 3.
+    pub min_common_frames: usize,
+    /// The minimum-point-distance matrix looks at this many evenly spaced common frames at
+    /// most, ≥ 1. Default 20.
+    pub distance_frames: usize,
+    /// Upper bound on the merge rounds, ≥ 1. Default 100 (one round usually merges several
+    /// pairs; 22 segments need far fewer).
+    pub max_rounds: usize,
+    /// Refit every merged component once with [`Params::rigid`] at the end. Default true.
+    pub refit_merged: bool,
+    /// The cost the test compares: `normalized` (default, asfm-rigid's), or the experimental
+    /// `per_side` and `all_points`; see [`MergeCost`].
+    pub merge_cost: MergeCost,
+    /// The full rigid-body parameters (final refits). Default: asfm-rigid's defaults.
+    pub rigid: RigidParams,
+    /// The reduced-effort rigid-body parameters of the merge trials. Default: asfm-rigid's
+    /// defaults with fewer initialization seeds and iterations (docs/method/merge.md).
+    pub trial_rigid: RigidParams,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            gamma_c: 2.0,
+            nearest_per_matrix: 2,
+            min_common_frames: 3,
+            distance_frames: 20,
+            max_rounds: 100,
+            refit_merged: true,
+            merge_cost: MergeCost::Normalized,
+            rigid: RigidParams::default(),
+            trial_rigid: trial_rigid_default(),
+        }
+    }
+}
+
+fn bad(field: &str, problem: String) -> Error {
+    Error::InvalidParam {
+        field: field.into(),
+        problem,
+    }
+}
+
+impl Params {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(self.gamma_c.is_finite() && self.gamma_c > 0.0) {
+            return Err(bad(
+                "gamma_c",
+                format!("must be a positive finite ratio, is {}", self.gamma_c),
+            ));
+        }
+        #[cfg(feature = "rigid")]
+        {
+            self.rigid
+                .validate()
+                .map_err(|e| bad("rigid", e.to_string()))?;
+            self.trial_rigid
+                .validate()
+                .map_err(|e| bad("trial_rigid", e.to_string()))?;
+        }
+        for (field, v) in [
+            ("nearest_per_matrix", self.nearest_per_matrix),
+            ("min_common_frames", self.min_common_frames),
+            ("distance_frames", self.distance_frames),
+            ("max_rounds", self.max_rounds),
+        ] {
+            if v == 0 {
+                return Err(bad(field, "must be at least 1, is 0".into()));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Errors of the merge stage.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A parameter makes no sense.
+    #[error("merge: invalid parameter `{field}`: {problem}")]
+    InvalidParam {
+        /// The field name.
+        field: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The input artifacts disagree with each other.
+    #[error("merge: bad input: {0}")]
+    BadInput(String),
+}
+
+/// Runs the merge stage with the asfm-rigid optimizer.
+#[cfg(feature = "rigid")]
+pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Result<Merged, Error> {
+    let fitter = fitter::RigidFitter {
+        observations: input.observations,
+        rayspace: input.rayspace,
+        full: &params.rigid,
+        trial: &params.trial_rigid,
+        cost: params.merge_cost,
+    };
+    merge_with(
+        input.observations.points(),
+        input.segmentation,
+        input.rigid,
+        params,
+        &fitter,
+        progress,
+    )
+}
+
+/// Runs the merge stage with any [`Fitter`] (the form tests use).
+pub fn run_with_fitter(
+    input: &Input<'_>,
+    params: &Params,
+    fitter: &dyn Fitter,
+    progress: &dyn Progress,
+) -> Result<Merged, Error> {
+    merge_with(
+        input.observations.points(),
+        input.segmentation,
+        input.rigid,
+        params,
+        fitter,
+        progress,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validate_names_the_bad_field() {
+        let p = Params {
+            gamma_c: -1.0,
+            ..Params::default()
+        };
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("gamma_c"), "{e}");
+        let p = Params {
+            distance_frames: 0,
+            ..Params::default()
+        };
+        assert!(
+            p.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("distance_frames")
+        );
+        assert!(Params::default().validate().is_ok());
+    }
+}

@@ -23,7 +23,7 @@ pub struct Config {
     /// Joints.
     pub articulate: asfm_articulate::Params,
     /// Affine factorization.
-    pub factor: asfm_factor::Params,
+    pub factor: asfm_factor::stage::Params,
     /// Metrics.
     pub evaluate: asfm_metrics::Params,
 }

@@ -101,11 +101,11 @@ pub(crate) fn produce(
         StageName::Factor => {
             store.load::<Observations>("observations")?;
             store.load::<Segmentation>("segmentation")?;
-            let input = asfm_factor::Input {
+            let input = asfm_factor::stage::Input {
                 observations: need!(store, Observations, "observations"),
                 segmentation: need!(store, Segmentation, "segmentation"),
             };
-            let out = asfm_factor::run(&input, &config.factor, progress).map_err(|e| err(&e))?;
+            let out = asfm_factor::stage::run(&input, &config.factor, progress).map_err(|e| err(&e))?;
             Ok(vec![("factor", store.put("factor", out, provenance)?)])
         }
         StageName::Evaluate => {

@@ -64,6 +64,7 @@ fn oracle_rayspace(truth: &GroundTruth, observations: &Observations) -> RaySpace
                 status: if track.len() >= 2 { RayStatus::Ok } else { RayStatus::TooFewSightings },
                 epipolar_score_px: None,
                 stationary,
+                behind_camera: false,
                 static_position: if stationary { estimates.first().map(|e| e.p_in_w) } else { None },
                 estimates,
             }

@@ -213,7 +213,7 @@ pub fn run(config: &Config, options: &RunOptions, reporter: &dyn Reporter) -> Re
     let has_cameras = store.get::<Observations>("observations")?.has_cameras();
     if source == StageName::Sim {
         let (obs, truth) = (store.get::<Observations>("observations")?.clone(), store.get::<asfm_types::GroundTruth>("truth")?.clone());
-        report.sim_summary = Some(asfm_sim::summary(&obs, &truth).lines());
+        report.sim_summary = Some(asfm_sim::summary(&obs, &truth).to_string().lines().map(String::from).collect());
     }
     let until_source = matches!(options.until, Some(StageName::Sim | StageName::Import));
 
@@ -286,7 +286,7 @@ fn stage_version(stage: StageName) -> u32 {
         StageName::Merge => asfm_merge::STAGE_VERSION,
         StageName::Chain => asfm_chain::STAGE_VERSION,
         StageName::Articulate => asfm_articulate::STAGE_VERSION,
-        StageName::Factor => asfm_factor::STAGE_VERSION,
+        StageName::Factor => asfm_factor::stage::STAGE_VERSION,
         StageName::Evaluate => asfm_metrics::STAGE_VERSION,
     }
 }

@@ -1,1 +1,519 @@
-//! asfm-segment
+//! # asfm-segment: spectral segmentation of feature tracks into rigid-motion groups
+//!
+//! **Takes** the [`Observations`] (F × P tracks with holes, cameras when known) and, when the
+//! cameras are known, the [`RaySpace`] of the rayspace stage (stationary flags, a 3D estimate
+//! per sighting). **Gives** a [`Segmentation`]: a label per point (`None` for points that
+//! cannot be segmented), the number of segments and which one is the main body.
+//!
+//! **Implements** seed 001, "Segment points":
+//! 1. *Main body first*: the points the rayspace flags stationary (epipolar score below γs)
+//!    form segment 0 ([`MainBody`]).
+//! 2. *Affinities over common frames* ([`AffinityKind`]): the seed's image range and 2D
+//!    velocity; 3D rigidity, the standard deviation of the distance between the two points'
+//!    rayspace estimates over their common frames (0 for two points of one rigid body; the
+//!    default with cameras, the most discriminative); and the local subspace affinity (LSA,
+//!    Yan & Pollefeys 2006) for affine tracks without cameras. Pairs with fewer than
+//!    [`Params::min_common_frames`] common frames get no affinity.
+//! 3. *Spectral clustering* on the normalized Laplacian `L = I − D^{-1/2} W D^{-1/2}`, per
+//!    connected component of the affinity graph: the k smallest eigenvectors (faer's dense
+//!    self-adjoint eigensolver for small components; for large ones Chebyshev-filtered
+//!    subspace iteration on the sparse operator, its Rayleigh-Ritz step solved by the same
+//!    faer eigensolver), rows normalized, k-means from linfa-clustering with a seed and
+//!    restarts ([`Method::Kmeans`]); or recursive 2-way normalized cuts
+//!    ([`Method::RecursiveNcut`]), the alternative the seed also tried.
+//! 4. *Over-segmentation*: `k` defaults to 22 (the seed's NMC value; the pipeline sets 10 for
+//!    a fly-by); `k = "auto"` picks the eigengap.
+//!
+//! **Our choices** where the seed is silent (see `docs/method/segment.md`):
+//! - The graph is sparse: the union of every point's [`Params::neighbours`] nearest lists.
+//!   This keeps the eigenproblem O(P) in memory and lets points of one part that share no
+//!   frame be linked through chains of points that do.
+//! - Rigidity weights use local scaling `exp(−x²/(σ_p σ_q))` (Zelnik-Manor & Perona 2004),
+//!   σ_p the dissimilarity to p's 7th neighbour, so no absolute noise level is needed.
+//! - The main body is checked: a stationary-flagged point whose static position reprojects
+//!   with an RMS above [`Params::main_body_max_rms_px`] over its whole track is sent to the
+//!   spectral step ([`MainBody::Checked`]).
+//! - `k` counts every segment, the main body included, and is shared among the connected
+//!   components in proportion to their sizes (D'Hondt), at least one each; components with
+//!   fewer than [`Params::min_segment_points`] points stay unlabeled.
+//! - Rigidity neighbours are the most rigid among a point's 60 nearest (mean 3D distance):
+//!   a short overlap far away, where little relative motion happens, would otherwise look as
+//!   rigid as the point's own body.
+//! - LSA works on complete tracks; points with missing sightings stay unlabeled in LSA mode.
+//!   The tracks are centred per row and lifted by a constant row, so that the image offset
+//!   shared by all tracks is not a direction common to every body's subspace.
+//!
+//! **Determinism**: all randomness comes from [`Params::seed`] (ChaCha8 for the eigensolver
+//! start, Xoshiro256+ for linfa's k-means, salted per component); the affinity rows run on
+//! rayon and are collected in order; eigensolvers run sequentially. The labels are the same
+//! on any thread count.
+//!
+//! ```
+//! use asfm_segment::{run, AffinityKind, Input, Params, SegmentCount};
+//! let sim = asfm_sim::Params { frames: 12, points: 200, route: asfm_sim::Route::Flyby,
+//!                              ..asfm_sim::Params::default() };
+//! let scene = asfm_sim::run(&asfm_sim::Input::default(), &sim, &asfm_types::NoProgress).unwrap();
+//! let params = Params { affinity: AffinityKind::RangeVelocity, k: SegmentCount::Fixed(4),
+//!                       ..Params::default() };
+//! let input = Input { observations: &scene.observations, rayspace: None };
+//! let seg = run(&input, &params, &asfm_types::NoProgress).unwrap();
+//! assert_eq!(seg.labels.len(), 200);
+//! assert!(seg.segments <= 4 + 2);
+//! assert!(seg.labels.iter().flatten().all(|&s| s < seg.segments));
+//! ```
+#![deny(missing_docs)]
+
+mod affinity;
+mod graph;
+mod lsa;
+pub mod params;
+mod spectral;
+
+pub use params::{AffinityKind, AutoWord, MainBody, Method, Params, SegmentCount};
+
+use asfm_types::{Observations, Progress, RaySpace, RayStatus, Segmentation};
+use rayon::prelude::*;
+use spectral::Split;
+
+/// Bump when the output changes for the same input.
+pub const STAGE_VERSION: u32 = 1;
+
+/// The artifacts the segment stage reads.
+#[derive(Debug, Clone, Copy)]
+pub struct Input<'a> {
+    /// Tracks (and cameras, when known).
+    pub observations: &'a Observations,
+    /// The rayspace stage's output; `None` for affine tracks without cameras (LSA mode).
+    pub rayspace: Option<&'a RaySpace>,
+}
+
+/// What the stage gives: `segmentation.asfm`.
+pub type Output = Segmentation;
+
+/// Errors of the segment stage.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A parameter is out of range.
+    #[error("segment: invalid parameter `{field}`: {problem}")]
+    InvalidParam {
+        /// The field name, e.g. `k`.
+        field: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The inputs disagree with each other (sizes) or lack what the chosen affinity needs.
+    #[error("segment: bad input: {what}")]
+    InvalidInput {
+        /// What is wrong.
+        what: String,
+    },
+    /// A numerical step failed (eigensolver, k-means).
+    #[error("segment: numerical failure: {what}")]
+    Numerical {
+        /// Which step, on what size.
+        what: String,
+    },
+}
+
+/// Runs the segment stage.
+pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Result<Output, Error> {
+    params.validate()?;
+    let obs = input.observations;
+    asfm_types::Artifact::validate(obs).map_err(|e| Error::InvalidInput {
+        what: e.to_string(),
+    })?;
+    if let Some(rs) = input.rayspace {
+        asfm_types::Artifact::validate(rs).map_err(|e| Error::InvalidInput {
+            what: e.to_string(),
+        })?;
+    }
+    let n = obs.points();
+    let frames = obs.frames();
+    if let Some(rs) = input.rayspace
+        && rs.points.len() != n
+    {
+        return Err(Error::InvalidInput {
+            what: format!(
+                "the rayspace has {} points but the observations have {n}",
+                rs.points.len()
+            ),
+        });
+    }
+    let affinity = match (params.affinity, input.rayspace) {
+        (AffinityKind::Auto, Some(_)) => AffinityKind::Rigidity,
+        (AffinityKind::Auto, None) => AffinityKind::Lsa,
+        (AffinityKind::Rigidity, None) => {
+            return Err(Error::InvalidInput {
+                what: "affinity `rigidity` needs the rayspace (3D estimates); use `lsa` or \
+                       `range_velocity` for tracks without cameras"
+                    .into(),
+            });
+        }
+        (a, _) => a,
+    };
+    progress.start("segment", 3);
+
+    // 1. Main body.
+    let main_body = main_body_points(obs, input.rayspace, params);
+    let mut labels: Vec<Option<usize>> = vec![None; n];
+    let has_main = main_body.iter().any(|&m| m);
+    if has_main {
+        for (l, &m) in labels.iter_mut().zip(&main_body) {
+            if m {
+                *l = Some(0);
+            }
+        }
+    }
+
+    // 2. Affinity graph over the other points.
+    let min_common = params.min_common_frames;
+    let keep = if params.neighbours == 0 {
+        0
+    } else {
+        params.neighbours.max(params.scale_neighbour)
+    };
+    let usable = |p: usize| -> bool {
+        !main_body[p]
+            && input
+                .rayspace
+                .is_none_or(|rs| rs.points[p].status == RayStatus::Ok)
+    };
+    let (active, graph) = match affinity {
+        AffinityKind::Rigidity | AffinityKind::Auto => {
+            let rs = input.rayspace.ok_or_else(|| Error::InvalidInput {
+                what: "rigidity needs the rayspace".into(),
+            })?;
+            let est = rayspace_estimates(rs, frames)?;
+            let active: Vec<usize> = (0..n)
+                .filter(|&p| usable(p) && rs.points[p].estimates.len() >= min_common)
+                .collect();
+            let candidates = if keep == 0 {
+                0
+            } else {
+                params.rigidity_candidates.max(keep)
+            };
+            let lists = affinity::nearest_local_lists(&active, candidates, keep, |p, q| {
+                affinity::rigidity(&est, min_common, p, q)
+            });
+            let graph = affinity::build_graph(
+                n,
+                &active,
+                &trim(lists, params.neighbours),
+                affinity::Weighting::LocalScaling {
+                    scale_neighbour: params.scale_neighbour,
+                },
+            );
+            (active, graph)
+        }
+        AffinityKind::RangeVelocity => {
+            let uv = affinity::PerSighting::<2>::new(frames, n, |f, p| obs.tracks.get(f, p));
+            let active: Vec<usize> = (0..n)
+                .filter(|&p| usable(p) && obs.tracks.track_len(p) >= min_common)
+                .collect();
+            let lists = affinity::nearest_lists(&active, params.neighbours, |p, q| {
+                affinity::range_velocity(
+                    &uv,
+                    min_common,
+                    params.range_scale_px,
+                    params.velocity_scale_px,
+                    p,
+                    q,
+                )
+            });
+            let graph = affinity::build_graph(n, &active, &lists, affinity::Weighting::Exp);
+            (active, graph)
+        }
+        AffinityKind::Lsa => {
+            let active: Vec<usize> = (0..n)
+                .filter(|&p| usable(p) && frames > 0 && obs.tracks.track_len(p) == frames)
+                .collect();
+            let rows = 2 * frames;
+            let mut w = vec![0.0f64; rows * active.len()];
+            for (i, &p) in active.iter().enumerate() {
+                for f in 0..frames {
+                    if let Some(uv) = obs.tracks.get(f, p) {
+                        w[i * rows + f] = uv[0];
+                        w[i * rows + frames + f] = uv[1];
+                    }
+                }
+            }
+            // Centre every row over the tracks (the image offset shared by all tracks would
+            // otherwise be a direction common to every body's subspace) and append one
+            // constant row of the median column norm: the centred affine subspaces, lifted,
+            // stay linearly independent (centring alone makes the columns sum to zero).
+            let (w, rows) = lift_centred(&w, rows, active.len());
+            let rank = match params.k {
+                SegmentCount::Fixed(k) => Some(4 * k),
+                SegmentCount::Auto(_) => None,
+            };
+            let graph = if active.len() >= 2 {
+                let subspaces = lsa::local_subspaces(
+                    &w,
+                    rows,
+                    active.len(),
+                    rank,
+                    params.lsa_kappa,
+                    params.lsa_neighbours,
+                    params.lsa_subspace_dim,
+                )?;
+                let local: Vec<usize> = (0..active.len()).collect();
+                let lists = affinity::nearest_lists(&local, params.neighbours, |i, j| {
+                    Some(subspaces.dissimilarity(i, j))
+                });
+                // Back to point indices.
+                let lists: Vec<Vec<(usize, f64)>> = lists
+                    .into_iter()
+                    .map(|row| row.into_iter().map(|(j, x)| (active[j], x)).collect())
+                    .collect();
+                affinity::build_graph(n, &active, &lists, affinity::Weighting::Exp)
+            } else {
+                graph::Graph::from_edge_lists(&vec![Vec::new(); n])
+            };
+            (active, graph)
+        }
+    };
+    progress.advance(1);
+
+    // 3. Components, the share of k of each, and the spectral split of each.
+    let components: Vec<Vec<usize>> = graph
+        .components(&active)
+        .into_iter()
+        .filter(|c| c.len() >= params.min_segment_points.max(1))
+        .collect();
+    let shares: Vec<Split> = match params.k {
+        SegmentCount::Fixed(k) => {
+            let rest = k.saturating_sub(usize::from(has_main));
+            let sizes: Vec<usize> = components.iter().map(|c| c.len()).collect();
+            dhondt(rest, &sizes).into_iter().map(Split::Fixed).collect()
+        }
+        SegmentCount::Auto(_) => vec![
+            Split::Auto {
+                k_max: params.k_max,
+                ncut_max: params.ncut_max,
+            };
+            components.len()
+        ],
+    };
+    let per_component: Vec<Vec<usize>> = components
+        .par_iter()
+        .zip(shares.par_iter())
+        .enumerate()
+        .map(|(c, (nodes, split))| {
+            let sub = graph.induced(nodes);
+            let seed = params
+                .seed
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(c as u64);
+            match params.method {
+                Method::Kmeans => spectral::kmeans_segments(
+                    &sub,
+                    *split,
+                    params.dense_eigen_max,
+                    params.kmeans_restarts,
+                    params.kmeans_max_iterations,
+                    seed,
+                ),
+                Method::RecursiveNcut => {
+                    spectral::recursive_cut_segments(&sub, *split, params.dense_eigen_max, seed)
+                }
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    progress.advance(1);
+
+    // 4. Global labels: main body 0, then segments ordered by their smallest point.
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for (nodes, local) in components.iter().zip(&per_component) {
+        let k_local = local.iter().copied().max().map_or(0, |m| m + 1);
+        let mut members = vec![Vec::new(); k_local];
+        for (&p, &l) in nodes.iter().zip(local) {
+            members[l].push(p);
+        }
+        groups.extend(members.into_iter().filter(|m| !m.is_empty()));
+    }
+    groups.sort_by_key(|g| g[0]);
+    let offset = usize::from(has_main);
+    for (s, g) in groups.iter().enumerate() {
+        for &p in g {
+            labels[p] = Some(s + offset);
+        }
+    }
+    progress.advance(1);
+    progress.finish();
+    let method_name = match params.method {
+        Method::Kmeans => "spectral_kmeans",
+        Method::RecursiveNcut => "recursive_ncut",
+    };
+    let affinity_name = match affinity {
+        AffinityKind::Rigidity | AffinityKind::Auto => "rigidity",
+        AffinityKind::RangeVelocity => "range_velocity",
+        AffinityKind::Lsa => "lsa",
+    };
+    let k_name = match params.k {
+        SegmentCount::Fixed(k) => k.to_string(),
+        SegmentCount::Auto(_) => "auto".into(),
+    };
+    Ok(Segmentation {
+        labels,
+        segments: groups.len() + offset,
+        main_body: has_main.then_some(0),
+        method: format!("{method_name}:{affinity_name} k={k_name}"),
+    })
+}
+
+/// The columns of `w` (rows × n) centred over the columns, with one more row holding the
+/// median centred column norm.
+fn lift_centred(w: &[f64], rows: usize, n: usize) -> (Vec<f64>, usize) {
+    let mut out = vec![0.0f64; (rows + 1) * n];
+    for row in 0..rows {
+        let mean = (0..n).map(|i| w[i * rows + row]).sum::<f64>() / n.max(1) as f64;
+        for i in 0..n {
+            out[i * (rows + 1) + row] = w[i * rows + row] - mean;
+        }
+    }
+    let mut norms: Vec<f64> = (0..n)
+        .map(|i| {
+            out[i * (rows + 1)..i * (rows + 1) + rows]
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    norms.sort_by(f64::total_cmp);
+    let lift = norms.get(n / 2).copied().unwrap_or(1.0).max(1e-12);
+    for i in 0..n {
+        out[i * (rows + 1) + rows] = lift;
+    }
+    (out, rows + 1)
+}
+
+/// Keeps the first `neighbours` entries of every sorted list (all when 0).
+fn trim(lists: Vec<Vec<(usize, f64)>>, neighbours: usize) -> Vec<Vec<(usize, f64)>> {
+    if neighbours == 0 {
+        return lists;
+    }
+    lists
+        .into_iter()
+        .map(|mut row| {
+            row.truncate(neighbours);
+            row
+        })
+        .collect()
+}
+
+/// Shares `k` segments among components of the given sizes in proportion to their sizes
+/// (D'Hondt's highest averages), at least one each and at most its size.
+fn dhondt(k: usize, sizes: &[usize]) -> Vec<usize> {
+    let mut share = vec![1usize; sizes.len()];
+    let mut left = k.saturating_sub(sizes.len());
+    while left > 0 {
+        let best = (0..sizes.len())
+            .filter(|&c| share[c] < sizes[c])
+            .max_by(|&a, &b| {
+                let qa = sizes[a] as f64 / (share[a] + 1) as f64;
+                let qb = sizes[b] as f64 / (share[b] + 1) as f64;
+                qa.total_cmp(&qb).then(b.cmp(&a))
+            });
+        let Some(c) = best else { break };
+        share[c] += 1;
+        left -= 1;
+    }
+    share
+}
+
+/// The main-body flag of every point.
+fn main_body_points(obs: &Observations, rayspace: Option<&RaySpace>, params: &Params) -> Vec<bool> {
+    let n = obs.points();
+    let Some(rs) = rayspace else {
+        return vec![false; n];
+    };
+    if params.main_body == MainBody::Off {
+        return vec![false; n];
+    }
+    (0..n)
+        .into_par_iter()
+        .map(|p| {
+            let pr = &rs.points[p];
+            if !pr.stationary {
+                return false;
+            }
+            let (MainBody::Checked, Some(cams), Some(x)) =
+                (params.main_body, obs.cameras.as_ref(), pr.static_position)
+            else {
+                return true;
+            };
+            static_rms_px(obs, cams, p, &x).is_some_and(|rms| rms <= params.main_body_max_rms_px)
+        })
+        .collect()
+}
+
+/// RMS reprojection error of a fixed world point over the track of point `p`, pixels
+/// (`None` when it falls behind a camera or the track is empty).
+fn static_rms_px(
+    obs: &Observations,
+    cams: &[asfm_types::Camera],
+    p: usize,
+    x: &asfm_types::geom::P3,
+) -> Option<f64> {
+    let mut sum = 0.0;
+    let mut count = 0usize;
+    for (f, uv) in obs.tracks.track(p) {
+        let proj = cams.get(f)?.project(x)?;
+        sum += (proj[0] - uv[0]).powi(2) + (proj[1] - uv[1]).powi(2);
+        count += 1;
+    }
+    (count > 0).then(|| (sum / count as f64).sqrt())
+}
+
+/// The rayspace estimates as a dense frame-major array; fails on a frame out of range.
+fn rayspace_estimates(rs: &RaySpace, frames: usize) -> Result<affinity::PerSighting<3>, Error> {
+    let n = rs.points.len();
+    let mut table: Vec<Option<[f64; 3]>> = vec![None; frames * n];
+    for (p, pr) in rs.points.iter().enumerate() {
+        for e in &pr.estimates {
+            if e.frame >= frames {
+                return Err(Error::InvalidInput {
+                    what: format!(
+                        "rayspace point {p} has an estimate in frame {} of {frames}",
+                        e.frame
+                    ),
+                });
+            }
+            let c = e.p_in_w.coords;
+            if c.iter().all(|v| v.is_finite()) {
+                table[e.frame * n + p] = Some([c.x, c.y, c.z]);
+            }
+        }
+    }
+    Ok(affinity::PerSighting::new(frames, n, |f, p| {
+        table[f * n + p]
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dhondt_is_proportional_and_bounded() {
+        assert_eq!(dhondt(10, &[100, 100]), vec![5, 5]);
+        assert_eq!(dhondt(4, &[300, 100]), vec![3, 1]);
+        assert_eq!(dhondt(1, &[5, 5, 5]), vec![1, 1, 1]);
+        assert_eq!(dhondt(10, &[2, 3]), vec![2, 3]);
+    }
+
+    #[test]
+    fn params_round_trip_through_toml_words() {
+        let p = Params {
+            k: SegmentCount::AUTO,
+            ..Params::default()
+        };
+        p.validate().unwrap();
+        let bad = Params {
+            k: SegmentCount::Fixed(0),
+            ..Params::default()
+        };
+        assert!(matches!(bad.validate(), Err(Error::InvalidParam { field, .. }) if field == "k"));
+    }
+}

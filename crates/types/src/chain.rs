@@ -12,6 +12,9 @@ pub enum MergeDecision {
     Rejected,
     /// The union could not be optimized (no common frames, too few points).
     Failed,
+    /// The union passed the test, but one of the two merged with a better partner (lower
+    /// cost ratio) in the same round; the pair is retried against that union in the next round.
+    Superseded,
 }
 
 /// One pair tried by the merge stage.
@@ -23,6 +26,10 @@ pub struct MergeTrial {
     pub a: usize,
     /// Second component.
     pub b: usize,
+    /// The input segments that form component `a` (increasing).
+    pub segments_a: Vec<usize>,
+    /// The input segments that form component `b` (increasing).
+    pub segments_b: Vec<usize>,
     /// Which adjacency matrix nominated the pair (`rotation`, `translation`, `centroid`, `min_distance`).
     pub nominated_by: String,
     /// Normalized cost of `a` alone.
@@ -97,7 +104,8 @@ pub struct KinematicChain {
     pub parent: Vec<Option<usize>>,
     /// Tree edges, parent before child, in breadth-first order from the root.
     pub edges: Vec<ChainEdge>,
-    /// Components that share no frame with any other and are left out of the tree.
+    /// Components left out of the tree: those that share no frame with any other, and any
+    /// other component the root cannot reach through common frames (never linked at random).
     pub isolated: Vec<usize>,
 }
 

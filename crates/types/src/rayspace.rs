@@ -36,6 +36,12 @@ pub struct PointRays {
     /// One estimate per sighting, in frame order (for stationary points all equal to
     /// `static_position`).
     pub estimates: Vec<Sighting3>,
+    /// Whether the rays put the point behind one of its cameras (a depth μ ≤ 0): the static
+    /// triangulation did, so the point is never taken as stationary, or the smoothed path did,
+    /// so those depths were replaced by the frame's scene depth. Such a point is suspect (an
+    /// outlier track or a near-degenerate ray geometry). Added by the rayspace stage (v1).
+    #[serde(default)]
+    pub behind_camera: bool,
 }
 
 /// The rayspace artifact: one entry per point.

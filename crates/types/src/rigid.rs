@@ -29,6 +29,17 @@ pub struct RigidBody {
     pub smoothness_weight: f64,
     /// Solver iterations.
     pub iterations: u64,
+    /// Sightings `(frame, point)` rejected as gross outliers by the per-sighting reprojection
+    /// test (error above γf × the mean), sorted. They take no part in `cost`. Sightings of a point
+    /// whose `inlier` is false are not listed here (the whole point is out). Added by the rigid
+    /// stage (issue 6).
+    #[serde(default)]
+    pub rejected_sightings: Vec<(FrameIdx, PointIdx)>,
+    /// Number of scalar residuals in `cost`: 2 per used sighting plus 6 per smoothness step
+    /// between consecutive frames (0 for a body fixed in w). `cost / residual_count` is the
+    /// normalized cost of `asfm_rigid::normalized_cost`. Added by the rigid stage (issue 6).
+    #[serde(default)]
+    pub residual_count: usize,
 }
 
 impl RigidBody {

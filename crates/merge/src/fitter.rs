@@ -1,0 +1,140 @@
+//! The rigid-body optimizer that merge trials call, behind a trait.
+//!
+//! The merge decisions only need two things from a rigid-body optimizer: a body fitted to a
+//! set of points, and that body's normalized cost. [`Fitter`] names them so the decision logic
+//! can be tested with any optimizer; [`RigidFitter`] is the real one (asfm-rigid, seed 001
+//! eq. 5), used by [`crate::run`].
+
+use asfm_types::{PointIdx, Progress, RigidBody};
+
+/// How much work a fit may spend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Effort {
+    /// A merge trial: the reduced-effort parameter set ([`crate::Params::trial_rigid`]).
+    Trial,
+    /// The final refit of a merged component ([`crate::Params::rigid`]).
+    Final,
+}
+
+/// A rigid-body optimizer over the stage's observations.
+pub trait Fitter: Sync {
+    /// Fits one rigid body to `points` (trajectory-matrix columns, increasing). `component`
+    /// is recorded as the body's segment; `fixed_in_world` pins the body to w (the main body).
+    fn fit(
+        &self,
+        component: usize,
+        points: &[PointIdx],
+        fixed_in_world: bool,
+        effort: Effort,
+        progress: &dyn Progress,
+    ) -> Result<RigidBody, String>;
+
+    /// The cost the merge test compares: comparable between bodies of different sizes.
+    fn normalized_cost(&self, body: &RigidBody) -> f64;
+
+    /// How well `body` explains the subset `points` of its points: the median over them of
+    /// the squared per-point reprojection RMS (`point_rms_px`, pixels²); +∞ when none of them
+    /// has a finite RMS.
+    fn side_cost(&self, body: &RigidBody, points: &[PointIdx]) -> f64 {
+        let mut v: Vec<f64> = points
+            .iter()
+            .filter_map(|p| body.points.binary_search(p).ok())
+            .map(|i| body.point_rms_px[i].powi(2))
+            .filter(|x| x.is_finite())
+            .collect();
+        if v.is_empty() {
+            return f64::INFINITY;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    }
+}
+
+impl<F: Fitter + ?Sized> Fitter for &F {
+    fn fit(
+        &self,
+        component: usize,
+        points: &[PointIdx],
+        fixed_in_world: bool,
+        effort: Effort,
+        progress: &dyn Progress,
+    ) -> Result<RigidBody, String> {
+        (**self).fit(component, points, fixed_in_world, effort, progress)
+    }
+
+    fn normalized_cost(&self, body: &RigidBody) -> f64 {
+        (**self).normalized_cost(body)
+    }
+}
+
+/// The asfm-rigid optimizer (seed 001 eq. 5) as a [`Fitter`]: trials with the reduced-effort
+/// parameters, final refits with the full ones; the normalized cost is
+/// `asfm_rigid::normalized_cost` (total cost per scalar residual, pixels²).
+#[cfg(feature = "rigid")]
+pub struct RigidFitter<'a> {
+    /// Tracks and cameras.
+    pub observations: &'a asfm_types::Observations,
+    /// Ray-space estimates (the optimizer's translation init).
+    pub rayspace: &'a asfm_types::RaySpace,
+    /// Parameters of the final refits.
+    pub full: &'a asfm_rigid::Params,
+    /// Parameters of the merge trials.
+    pub trial: &'a asfm_rigid::Params,
+    /// Which cost the merge test compares.
+    pub cost: crate::MergeCost,
+}
+
+/// The mean over a body's points (inliers and outliers alike) of the squared per-point
+/// reprojection RMS, pixels²; points without a sighting are skipped, +∞ when none is left.
+pub fn all_points_cost(body: &RigidBody) -> f64 {
+    let finite: Vec<f64> = body
+        .point_rms_px
+        .iter()
+        .filter(|r| r.is_finite())
+        .map(|r| r * r)
+        .collect();
+    if finite.is_empty() {
+        f64::INFINITY
+    } else {
+        finite.iter().sum::<f64>() / finite.len() as f64
+    }
+}
+
+#[cfg(feature = "rigid")]
+impl Fitter for RigidFitter<'_> {
+    fn fit(
+        &self,
+        component: usize,
+        points: &[PointIdx],
+        fixed_in_world: bool,
+        effort: Effort,
+        progress: &dyn Progress,
+    ) -> Result<RigidBody, String> {
+        let params = match effort {
+            Effort::Trial => self.trial,
+            Effort::Final => self.full,
+        };
+        asfm_rigid::fit_body(
+            self.observations,
+            self.rayspace,
+            component,
+            points,
+            fixed_in_world,
+            params,
+            progress,
+        )
+        .map_err(|e| e.to_string())
+    }
+
+    fn normalized_cost(&self, body: &RigidBody) -> f64 {
+        match self.cost {
+            crate::MergeCost::AllPoints | crate::MergeCost::PerSide => all_points_cost(body),
+            crate::MergeCost::Normalized => asfm_rigid::normalized_cost(body),
+        }
+    }
+}

@@ -1,0 +1,352 @@
+//! The merge loop: nominate pairs from the adjacency matrices, fit their unions, merge the
+//! ones that stay rigid, repeat until nothing merges.
+
+use crate::adjacency::{MATRIX_NAMES, adjacency};
+use crate::fitter::{Effort, Fitter};
+use crate::{Error, MergeCost, Params};
+use asfm_types::{
+    MergeDecision, MergeTrial, Merged, PointIdx, Progress, RigidBodies, RigidBody, Segmentation,
+};
+use rayon::prelude::*;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// One current component: a union of input segments with its rigid body.
+#[derive(Debug, Clone)]
+struct Component {
+    /// Input segments, increasing.
+    segments: Vec<usize>,
+    /// Its points, increasing.
+    points: Vec<PointIdx>,
+    /// Its body (from the rigid stage for a single segment, from a trial for a union).
+    body: RigidBody,
+    /// Normalized cost of `body`.
+    cost: f64,
+    /// Whether it holds the main body (fitted with `fixed_in_world`).
+    fixed: bool,
+}
+
+/// The result of one union fit.
+struct TrialResult {
+    a: usize,
+    b: usize,
+    matrix: usize,
+    body: Result<RigidBody, String>,
+    cost_union: f64,
+    threshold: f64,
+}
+
+fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
+    let mut v: Vec<usize> = a.iter().chain(b).copied().collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// The cost of a component's own body in the merge test.
+fn own_cost(fitter: &dyn Fitter, params: &Params, body: &RigidBody, points: &[PointIdx]) -> f64 {
+    match params.merge_cost {
+        MergeCost::PerSide => fitter.side_cost(body, points),
+        _ => fitter.normalized_cost(body),
+    }
+}
+
+/// Checks the input and builds one component per segment that has a rigid body.
+fn initial_components(
+    points: usize,
+    segmentation: &Segmentation,
+    rigid: &RigidBodies,
+    fitter: &dyn Fitter,
+    params: &Params,
+) -> Result<Vec<Component>, Error> {
+    if segmentation.labels.len() != points {
+        return Err(Error::BadInput(format!(
+            "the segmentation labels {} points but the observations hold {points}",
+            segmentation.labels.len()
+        )));
+    }
+    let mut by_segment: BTreeMap<usize, &RigidBody> = BTreeMap::new();
+    for (i, body) in rigid.bodies.iter().enumerate() {
+        if body.segment >= segmentation.segments {
+            return Err(Error::BadInput(format!(
+                "rigid body {i} names segment {} but the segmentation has {}",
+                body.segment, segmentation.segments
+            )));
+        }
+        if by_segment.insert(body.segment, body).is_some() {
+            return Err(Error::BadInput(format!(
+                "segment {} has two rigid bodies",
+                body.segment
+            )));
+        }
+        if body.frames.len() != body.w_from_body.len()
+            || body.points.len() != body.shape_in_body.len()
+            || body.points.len() != body.inlier.len()
+        {
+            return Err(Error::BadInput(format!(
+                "rigid body of segment {} needs one pose per frame and one shape point and inlier flag per point",
+                body.segment
+            )));
+        }
+    }
+    let mut members: Vec<Vec<PointIdx>> = vec![Vec::new(); segmentation.segments];
+    for (p, l) in segmentation.labels.iter().enumerate() {
+        if let Some(s) = l {
+            if *s >= segmentation.segments {
+                return Err(Error::BadInput(format!(
+                    "point {p} has label {s} but there are {} segments",
+                    segmentation.segments
+                )));
+            }
+            members[*s].push(p);
+        }
+    }
+    let nonempty: Vec<bool> = members.iter().map(|m| !m.is_empty()).collect();
+    Ok(by_segment
+        .into_iter()
+        .filter(|(s, _)| nonempty[*s])
+        .map(|(s, body)| {
+            let points = std::mem::take(&mut members[s]);
+            Component {
+                segments: vec![s],
+                cost: own_cost(fitter, params, body, &points),
+                points,
+                body: body.clone(),
+                fixed: segmentation.main_body == Some(s),
+            }
+        })
+        .collect())
+}
+
+/// Runs the merge on a segmentation and its rigid bodies with any [`Fitter`]; [`crate::run`]
+/// calls it with the asfm-rigid optimizer. Segments without a rigid body (listed in
+/// `rigid.failures`) take part in nothing: their points are unlabeled in the output.
+pub fn merge_with(
+    points: usize,
+    segmentation: &Segmentation,
+    rigid: &RigidBodies,
+    params: &Params,
+    fitter: &dyn Fitter,
+    progress: &dyn Progress,
+) -> Result<Merged, Error> {
+    params.validate()?;
+    let mut comps = initial_components(points, segmentation, rigid, fitter, params)?;
+    let n_input = comps.len();
+    let mut log: Vec<MergeTrial> = Vec::new();
+    // Pairs already tried and not merged, keyed by the segments of both sides: a pair is tried
+    // again only when one side has changed.
+    let mut tried: BTreeSet<(Vec<usize>, Vec<usize>)> = BTreeSet::new();
+    let mut rounds_run = 0;
+    for round in 0..params.max_rounds {
+        rounds_run = round + 1;
+        let bodies: Vec<&RigidBody> = comps.iter().map(|c| &c.body).collect();
+        let adj = adjacency(&bodies, params.min_common_frames, params.distance_frames);
+        // Nominations: for each component the nearest `nearest_per_matrix` in every matrix;
+        // an unordered pair keeps the first matrix that named it.
+        let mut nominated: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+        for a in 0..comps.len() {
+            for m in 0..MATRIX_NAMES.len() {
+                for b in adj.nearest(a, m, params.nearest_per_matrix) {
+                    let key = (a.min(b), a.max(b));
+                    nominated
+                        .entry(key)
+                        .and_modify(|old| *old = (*old).min(m))
+                        .or_insert(m);
+                }
+            }
+        }
+        let todo: Vec<(usize, usize, usize)> = nominated
+            .into_iter()
+            .filter(|((a, b), _)| {
+                !tried.contains(&(comps[*a].segments.clone(), comps[*b].segments.clone()))
+            })
+            .map(|((a, b), m)| (a, b, m))
+            .collect();
+        if todo.is_empty() {
+            break;
+        }
+        progress.start(&format!("merge: round {round}"), todo.len() as u64);
+        let results: Vec<TrialResult> = todo
+            .par_iter()
+            .map(|&(a, b, m)| {
+                let (ca, cb) = (&comps[a], &comps[b]);
+                let pts = union_sorted(&ca.points, &cb.points);
+                let body = fitter.fit(
+                    a,
+                    &pts,
+                    ca.fixed || cb.fixed,
+                    Effort::Trial,
+                    &asfm_types::NoProgress,
+                );
+                let (cost_union, threshold) = match (&body, params.merge_cost) {
+                    (Err(_), _) => (f64::NAN, f64::NAN),
+                    (Ok(u), MergeCost::PerSide) => {
+                        let ratio = |c: &Component| {
+                            fitter.side_cost(u, &c.points) / c.cost.max(f64::MIN_POSITIVE)
+                        };
+                        (ratio(ca).max(ratio(cb)), params.gamma_c)
+                    }
+                    (Ok(u), _) => (
+                        fitter.normalized_cost(u),
+                        params.gamma_c * 0.5 * (ca.cost + cb.cost),
+                    ),
+                };
+                progress.advance(1);
+                TrialResult {
+                    a,
+                    b,
+                    matrix: m,
+                    body,
+                    cost_union,
+                    threshold,
+                }
+            })
+            .collect();
+        progress.finish();
+        // Accept in order of the cost ratio; a component merges at most once per round.
+        let mut passed: Vec<usize> = (0..results.len())
+            .filter(|&i| {
+                let r = &results[i];
+                r.body.is_ok() && r.cost_union.is_finite() && r.cost_union < r.threshold
+            })
+            .collect();
+        passed.sort_by(|&i, &j| {
+            let ri = results[i].cost_union / results[i].threshold;
+            let rj = results[j].cost_union / results[j].threshold;
+            ri.total_cmp(&rj).then(i.cmp(&j))
+        });
+        let mut busy = vec![false; comps.len()];
+        let mut accepted = vec![false; results.len()];
+        for &i in &passed {
+            let r = &results[i];
+            if !busy[r.a] && !busy[r.b] {
+                busy[r.a] = true;
+                busy[r.b] = true;
+                accepted[i] = true;
+            }
+        }
+        let passed_set: BTreeSet<usize> = passed.iter().copied().collect();
+        for (i, r) in results.iter().enumerate() {
+            let decision = if r.body.is_err() || !r.cost_union.is_finite() {
+                MergeDecision::Failed
+            } else if accepted[i] {
+                MergeDecision::Merged
+            } else if passed_set.contains(&i) {
+                MergeDecision::Superseded
+            } else {
+                MergeDecision::Rejected
+            };
+            let (ca, cb) = (&comps[r.a], &comps[r.b]);
+            if matches!(decision, MergeDecision::Failed | MergeDecision::Rejected) {
+                tried.insert((ca.segments.clone(), cb.segments.clone()));
+            }
+            log.push(MergeTrial {
+                round: round as u32,
+                a: r.a,
+                b: r.b,
+                segments_a: ca.segments.clone(),
+                segments_b: cb.segments.clone(),
+                nominated_by: MATRIX_NAMES[r.matrix].to_string(),
+                cost_a: ca.cost,
+                cost_b: cb.cost,
+                cost_union: r.cost_union,
+                threshold: r.threshold,
+                decision,
+            });
+        }
+        if !accepted.iter().any(|x| *x) {
+            break;
+        }
+        // The new component list: untouched components and the unions, ordered by their
+        // smallest input segment.
+        let mut next: Vec<Component> = comps
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !busy[*i])
+            .map(|(_, c)| c.clone())
+            .collect();
+        for (r, _) in results.into_iter().zip(&accepted).filter(|(_, acc)| **acc) {
+            let (ca, cb) = (&comps[r.a], &comps[r.b]);
+            let Ok(body) = r.body else { continue };
+            let pts = union_sorted(&ca.points, &cb.points);
+            next.push(Component {
+                segments: union_sorted(&ca.segments, &cb.segments),
+                cost: own_cost(fitter, params, &body, &pts),
+                points: pts,
+                body,
+                fixed: ca.fixed || cb.fixed,
+            });
+        }
+        next.sort_by(|x, y| x.segments[0].cmp(&y.segments[0]));
+        comps = next;
+    }
+
+    // Final refit of the unions with the full parameter set; a failed refit keeps the trial
+    // body, which already passed the merge test.
+    if params.refit_merged {
+        let multi: Vec<usize> = (0..comps.len())
+            .filter(|&i| comps[i].segments.len() > 1)
+            .collect();
+        progress.start("merge: refit unions", multi.len() as u64);
+        let refits: Vec<Option<RigidBody>> = multi
+            .par_iter()
+            .map(|&i| {
+                let c = &comps[i];
+                let out = fitter
+                    .fit(
+                        i,
+                        &c.points,
+                        c.fixed,
+                        Effort::Final,
+                        &asfm_types::NoProgress,
+                    )
+                    .ok();
+                progress.advance(1);
+                out
+            })
+            .collect();
+        progress.finish();
+        for (&i, body) in multi.iter().zip(refits) {
+            if let Some(body) = body {
+                comps[i].cost = own_cost(fitter, params, &body, &comps[i].points);
+                comps[i].body = body;
+            }
+        }
+    }
+
+    let mut labels = vec![None; points];
+    let mut bodies = Vec::with_capacity(comps.len());
+    let mut main_body = None;
+    for (ci, c) in comps.iter().enumerate() {
+        for &p in &c.points {
+            labels[p] = Some(ci);
+        }
+        if c.fixed {
+            main_body = Some(ci);
+        }
+        let mut body = c.body.clone();
+        body.segment = ci;
+        bodies.push(body);
+    }
+    let merges = log
+        .iter()
+        .filter(|t| t.decision == MergeDecision::Merged)
+        .count();
+    Ok(Merged {
+        segmentation: Segmentation {
+            labels,
+            segments: comps.len(),
+            main_body,
+            method: format!(
+                "{} + merge(γc = {}): {n_input} segments -> {} components, {merges} merges in {rounds_run} rounds",
+                segmentation.method,
+                params.gamma_c,
+                comps.len()
+            ),
+        },
+        bodies: RigidBodies {
+            bodies,
+            failures: Vec::new(),
+        },
+        log,
+    })
+}

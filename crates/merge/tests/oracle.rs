@@ -1,0 +1,268 @@
+//! Merge and chain on oracle inputs: the true parts over-segmented into spatial pieces, rigid
+//! bodies from the true poses, and a rigid fitter on the true 3D points. These pin the
+//! adjacency / nomination / decision logic independently of the rigid optimizer.
+
+mod common;
+
+use asfm_merge::{Params, run_with_fitter};
+use asfm_types::{Artifact, MergeDecision, Merged, NoProgress, RaySpace};
+use common::*;
+
+fn empty_rayspace() -> RaySpace {
+    RaySpace {
+        points: Vec::new(),
+        gamma_s_px: 0.0,
+    }
+}
+
+fn merge_oracle(
+    obs: &asfm_types::Observations,
+    truth: &asfm_types::GroundTruth,
+    pieces: usize,
+) -> (asfm_types::Segmentation, Merged) {
+    merge_oracle_with(obs, truth, pieces, &Params::default())
+}
+
+fn merge_oracle_with(
+    obs: &asfm_types::Observations,
+    truth: &asfm_types::GroundTruth,
+    pieces: usize,
+    params: &Params,
+) -> (asfm_types::Segmentation, Merged) {
+    let seg = oversegment(obs, truth, pieces);
+    let rigid = oracle_bodies(obs, truth, &seg);
+    let fitter = TruthFitter {
+        obs,
+        truth,
+        floor: 1e-4,
+    };
+    let rs = empty_rayspace();
+    let merged = run_with_fitter(
+        &asfm_merge::Input {
+            observations: obs,
+            rayspace: &rs,
+            segmentation: &seg,
+            rigid: &rigid,
+        },
+        params,
+        &fitter,
+        &NoProgress,
+    )
+    .expect("merge runs");
+    merged.validate().expect("valid artifact");
+    (seg, merged)
+}
+
+fn chain_of(obs: &asfm_types::Observations, merged: &Merged) -> asfm_types::KinematicChain {
+    asfm_chain::run(
+        &asfm_chain::Input {
+            observations: obs,
+            merged,
+        },
+        &asfm_chain::Params::default(),
+        &NoProgress,
+    )
+    .expect("chain runs")
+}
+
+fn check_recovers_the_nominal_satellite(route: asfm_sim::Route, pieces: usize) {
+    let (obs, truth) = scene(&asfm_sim::Params {
+        route,
+        ..asfm_sim::Params::default()
+    });
+    let (seg, merged) = merge_oracle(&obs, &truth, pieces);
+    let mis = misclassification(&merged.segmentation, &truth);
+    let merges = merged
+        .log
+        .iter()
+        .filter(|t| t.decision == MergeDecision::Merged)
+        .count();
+    eprintln!(
+        "{route:?}: {} segments -> {} components ({} trials, {merges} merges), misclassification {mis:.4}",
+        seg.segments,
+        merged.segmentation.segments,
+        merged.log.len()
+    );
+    assert_eq!(
+        merged.segmentation.segments,
+        truth.parts.len(),
+        "{route:?}: components found vs true parts"
+    );
+    assert!(mis <= 0.03, "{route:?}: misclassification {mis}");
+    let chain = chain_of(&obs, &merged);
+    chain.validate().unwrap();
+    let diffs = tree_differences(&chain, &merged.segmentation, &truth);
+    assert!(diffs.is_empty(), "{route:?}: tree differs: {diffs:?}");
+    assert_eq!(chain.root, merged.segmentation.main_body.unwrap());
+    assert!(chain.isolated.is_empty());
+}
+
+#[test]
+fn nmc_over_segmented_into_24_pieces_merges_back_to_the_six_parts() {
+    check_recovers_the_nominal_satellite(asfm_sim::Route::Nmc, 4);
+}
+
+#[test]
+fn flyby_over_segmented_into_12_pieces_merges_back_to_the_six_parts() {
+    check_recovers_the_nominal_satellite(asfm_sim::Route::Flyby, 2);
+}
+
+#[test]
+fn the_merge_log_explains_every_merge_and_no_pair_is_tried_twice() {
+    let (obs, truth) = scene(&asfm_sim::Params {
+        frames: 40,
+        points: 800,
+        ..asfm_sim::Params::default()
+    });
+    let (seg, merged) = merge_oracle(&obs, &truth, 3);
+    let merges: Vec<_> = merged
+        .log
+        .iter()
+        .filter(|t| t.decision == MergeDecision::Merged)
+        .collect();
+    // Every merge reduces the count by one.
+    assert_eq!(seg.segments - merges.len(), merged.segmentation.segments);
+    for t in &merged.log {
+        match t.decision {
+            MergeDecision::Merged | MergeDecision::Superseded => {
+                assert!(t.cost_union < t.threshold, "{t:?}")
+            }
+            MergeDecision::Rejected => assert!(t.cost_union >= t.threshold, "{t:?}"),
+            MergeDecision::Failed => {}
+        }
+        assert!((t.threshold - 2.0 * 0.5 * (t.cost_a + t.cost_b)).abs() < 1e-12);
+    }
+    let mut keys: Vec<_> = merged
+        .log
+        .iter()
+        .map(|t| (t.segments_a.clone(), t.segments_b.clone()))
+        .collect();
+    let n = keys.len();
+    keys.sort();
+    keys.dedup();
+    assert_eq!(
+        keys.len(),
+        n,
+        "a pair of unchanged components was tried twice"
+    );
+}
+
+#[test]
+fn the_result_does_not_depend_on_the_thread_count() {
+    let (obs, truth) = scene(&asfm_sim::Params {
+        frames: 30,
+        points: 600,
+        ..asfm_sim::Params::default()
+    });
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| merge_oracle(&obs, &truth, 3).1);
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+        .install(|| merge_oracle(&obs, &truth, 3).1);
+    assert_eq!(one, two);
+}
+
+#[test]
+fn with_oracle_rigid_the_tree_is_right_for_20_scene_seeds() {
+    let mut failures = Vec::new();
+    for seed in 1..=20u64 {
+        let route = if seed % 2 == 0 {
+            asfm_sim::Route::Flyby
+        } else {
+            asfm_sim::Route::Nmc
+        };
+        let (obs, truth) = scene(&asfm_sim::Params {
+            route,
+            seed,
+            frames: 40,
+            points: 1000,
+            ..asfm_sim::Params::default()
+        });
+        let (_, merged) = merge_oracle(&obs, &truth, 3);
+        let chain = chain_of(&obs, &merged);
+        let diffs = tree_differences(&chain, &merged.segmentation, &truth);
+        if !diffs.is_empty() {
+            failures.push((seed, diffs));
+        }
+    }
+    assert!(failures.is_empty(), "seeds with a wrong tree: {failures:?}");
+}
+
+/// A panel held at a fixed angle is one rigid part with the main body; moving, it is its own.
+fn panel_scene(moving: bool) -> (asfm_types::Observations, asfm_types::GroundTruth) {
+    let mut params = asfm_sim::Params {
+        frames: 50,
+        points: 1200,
+        ..asfm_sim::Params::default()
+    };
+    if !moving {
+        let j = &mut params.satellite.joints[0];
+        j.start_rad = 0.6;
+        j.end_rad = 0.6;
+    }
+    scene(&params)
+}
+
+fn panel_1_components(merged: &Merged, truth: &asfm_types::GroundTruth) -> (usize, usize) {
+    // The components holding panel_1's points and the main body's points.
+    let seg = &merged.segmentation;
+    let of = |component: usize| -> usize {
+        let mut counts = vec![0usize; seg.segments];
+        for (p, l) in seg.labels.iter().enumerate() {
+            if let Some(s) = l
+                && truth.point_component[p] == component
+            {
+                counts[*s] += 1;
+            }
+        }
+        (0..seg.segments).max_by_key(|&s| counts[s]).unwrap()
+    };
+    (of(1), of(0))
+}
+
+#[test]
+fn an_adjacent_panel_stays_apart_when_it_moves_and_merges_when_its_joint_is_fixed() {
+    let (obs, truth) = panel_scene(true);
+    let (_, merged) = merge_oracle(&obs, &truth, 3);
+    let (panel, body) = panel_1_components(&merged, &truth);
+    assert_ne!(panel, body, "a moving panel merged into the main body");
+    assert_eq!(merged.segmentation.segments, 6);
+
+    let (obs, truth) = panel_scene(false);
+    assert_eq!(
+        truth.parts.len(),
+        5,
+        "the fixed panel is part of the main body"
+    );
+    let (_, merged) = merge_oracle(&obs, &truth, 3);
+    let (panel, body) = panel_1_components(&merged, &truth);
+    assert_eq!(panel, body, "a fixed panel stayed apart from the main body");
+    assert_eq!(merged.segmentation.segments, 5);
+    assert_eq!(merged.segmentation.main_body, Some(body));
+}
+
+#[test]
+fn the_per_side_test_also_merges_the_pieces_back_to_the_six_parts() {
+    let (obs, truth) = scene(&asfm_sim::Params {
+        route: asfm_sim::Route::Flyby,
+        frames: 50,
+        points: 1200,
+        ..asfm_sim::Params::default()
+    });
+    let params = Params {
+        merge_cost: asfm_merge::MergeCost::PerSide,
+        ..Params::default()
+    };
+    let (_, merged) = merge_oracle_with(&obs, &truth, 3, &params);
+    assert_eq!(merged.segmentation.segments, truth.parts.len());
+    let mis = misclassification(&merged.segmentation, &truth);
+    assert!(mis <= 0.03, "misclassification {mis}");
+    let chain = chain_of(&obs, &merged);
+    let diffs = tree_differences(&chain, &merged.segmentation, &truth);
+    assert!(diffs.is_empty(), "tree differs: {diffs:?}");
+}

@@ -1,0 +1,122 @@
+//! Prints the rayspace stage metrics on a simulated scene:
+//! `cargo run -p asfm-rayspace --example rayspace_report -- ROUTE NOISE_PX [GAMMA_S_PX] [LAMBDA] [D_OMEGA] [PRIOR] [NOISE_PX] [TEST]`
+//! with ROUTE `nmc` or `flyby`, PRIOR `static` or `scene`, TEST `epipolar` or `both`.
+
+use asfm_rayspace::{DepthPrior, Input, Params, run, stage_metrics};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |i: usize| args.get(i).and_then(|s| s.parse::<f64>().ok());
+    let route = match args.get(1).map(String::as_str) {
+        Some("flyby") => asfm_sim::Route::Flyby,
+        _ => asfm_sim::Route::Nmc,
+    };
+    let sim = asfm_sim::Params {
+        route,
+        noise_px: arg(2).unwrap_or(0.5),
+        ..asfm_sim::Params::default()
+    };
+    let mut params = Params::default();
+    if let Some(g) = arg(3) {
+        params.gamma_s_px = g;
+    }
+    if let Some(l) = arg(4) {
+        params.depth_prior_weight = l;
+    }
+    if let Some(d) = arg(5) {
+        params.weight_scale_px = d;
+    }
+    if let Some(n) = arg(7) {
+        params.noise_px = n;
+    }
+    if args.get(8).map(String::as_str) == Some("epipolar") {
+        params.stationary_test = asfm_rayspace::StationaryTest::Epipolar;
+    }
+    if args.get(6).map(String::as_str) == Some("scene") {
+        params.depth_prior = DepthPrior::SceneDepth;
+    }
+    let scene = match asfm_sim::run(&asfm_sim::Input::default(), &sim, &asfm_types::NoProgress) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(1);
+        }
+    };
+    let tv = std::time::Instant::now();
+    let _ = asfm_types::Artifact::validate(&scene.observations);
+    println!(
+        "observations.validate: {:.1} ms",
+        1e3 * tv.elapsed().as_secs_f64()
+    );
+    let t0 = std::time::Instant::now();
+    let rays = match run(
+        &Input {
+            observations: &scene.observations,
+        },
+        &params,
+        &asfm_types::NoProgress,
+    ) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(1);
+        }
+    };
+    let dt = t0.elapsed().as_secs_f64();
+    // RAYSPACE_REPEAT=N reruns the stage N more times (for CPU-time measurements).
+    let repeat: usize = std::env::var("RAYSPACE_REPEAT")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    for _ in 0..repeat {
+        let input = Input {
+            observations: &scene.observations,
+        };
+        let _ = run(&input, &params, &asfm_types::NoProgress);
+    }
+    let m = stage_metrics(&rays, &scene.truth);
+    println!(
+        "route {} noise {} px, {params:?}: {:.1} ms",
+        route.name(),
+        sim.noise_px,
+        1e3 * dt
+    );
+    println!(
+        "flagged {} of {} root points seen twice; behind camera: {}",
+        m.flagged_stationary,
+        m.root_points,
+        rays.points.iter().filter(|p| p.behind_camera).count()
+    );
+    for (k, v) in m.keyed() {
+        println!("{k}: {}", v.map_or("-".into(), |x| format!("{x:.3e}")));
+    }
+    // Score distributions: root vs moving, for choosing γs.
+    let mut root: Vec<f64> = Vec::new();
+    let mut moving: Vec<f64> = Vec::new();
+    for (p, r) in rays.points.iter().enumerate() {
+        if let Some(s) = r.epipolar_score_px {
+            if scene.truth.point_part[p] == scene.truth.root_part {
+                root.push(s);
+            } else {
+                moving.push(s);
+            }
+        }
+    }
+    root.sort_by(f64::total_cmp);
+    moving.sort_by(f64::total_cmp);
+    let q = |v: &[f64], f: f64| {
+        v.get(((v.len() as f64 - 1.0) * f) as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    println!(
+        "root scores px: median {:.3} p99 {:.3} max {:.3}; moving: min {:.3} p01 {:.3} p05 {:.3} median {:.3}",
+        q(&root, 0.5),
+        q(&root, 0.99),
+        q(&root, 1.0),
+        q(&moving, 0.0),
+        q(&moving, 0.01),
+        q(&moving, 0.05),
+        q(&moving, 0.5)
+    );
+}

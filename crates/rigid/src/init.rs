@@ -1,0 +1,258 @@
+//! Initialization (seed 001 eqs. 7-10): the scaled orthographic model scored over many seeds
+//! of a constant Euler axis with a linearly changing angle; translation from the ray space.
+
+use crate::problem::{BodyData, BodyParam};
+use crate::{Error, Params};
+use asfm_factor::scaled_ortho::{OrthoFrame, OrthoSighting, ScaledOrtho};
+use asfm_types::geom::V3;
+use asfm_types::{RaySpace, SegmentIdx};
+use nalgebra::{Matrix3, UnitQuaternion};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+/// The rayspace estimate of a point at a frame (global indices).
+fn estimate(rayspace: &RaySpace, point: usize, frame: usize) -> Option<V3> {
+    let pr = rayspace.points.get(point)?;
+    pr.estimates
+        .binary_search_by_key(&frame, |e| e.frame)
+        .ok()
+        .map(|i| pr.estimates[i].p_in_w.coords)
+}
+
+/// The per-frame ray-space centers `S̄_i` of the visible points, and for every local frame the
+/// local points whose estimate entered the center. Frames without any estimate take the
+/// center of the nearest frame that has one.
+fn rayspace_centers(
+    data: &BodyData,
+    rayspace: &RaySpace,
+    active: &[bool],
+) -> Result<(Vec<V3>, Vec<Vec<usize>>), Error> {
+    let nf = data.frames.len();
+    let mut sum = vec![V3::zeros(); nf];
+    let mut members: Vec<Vec<usize>> = vec![vec![]; nf];
+    for (k, s) in data.sightings.iter().enumerate() {
+        if !active[k] {
+            continue;
+        }
+        if let Some(e) = estimate(rayspace, data.points[s.point], data.frames[s.frame]) {
+            sum[s.frame] += e;
+            members[s.frame].push(s.point);
+        }
+    }
+    let known: Vec<usize> = (0..nf).filter(|&f| !members[f].is_empty()).collect();
+    if known.is_empty() {
+        return Err(Error::Degenerate {
+            reason: "no ray-space estimate for any sighting of the body".into(),
+        });
+    }
+    let mut centers = vec![V3::zeros(); nf];
+    for f in 0..nf {
+        let src = if members[f].is_empty() {
+            // nearest frame with an estimate (ties: the earlier)
+            *known
+                .iter()
+                .min_by_key(|&&g| (g as i64 - f as i64).unsigned_abs())
+                .unwrap_or(&known[0])
+        } else {
+            f
+        };
+        centers[f] = sum[src] / members[src].len() as f64;
+    }
+    Ok((centers, members))
+}
+
+/// A unit axis drawn uniformly on the sphere.
+fn random_axis(rng: &mut ChaCha8Rng) -> V3 {
+    let z: f64 = rng.random_range(-1.0..=1.0);
+    let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    V3::new(r * a.cos(), r * a.sin(), z)
+}
+
+/// The generator of seed `s` of body `segment`: `(params.seed, segment)` picks the key and `s`
+/// the stream, so every seed is reproducible alone and independent of the thread count.
+fn seed_rng(seed: u64, segment: SegmentIdx, s: usize) -> ChaCha8Rng {
+    let key = seed ^ (segment as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut rng = ChaCha8Rng::seed_from_u64(key);
+    rng.set_stream(s as u64);
+    rng
+}
+
+/// The rotations of seed `s`: `R_i = exp(φ_i a)`, `φ_i = slope · (frame_i − frame_0)`. Seed 0
+/// is the static body (slope 0), so a body that barely moves is always among the candidates.
+fn seed_rotations(
+    data: &BodyData,
+    params: &Params,
+    segment: SegmentIdx,
+    s: usize,
+) -> Vec<Matrix3<f64>> {
+    let (axis, slope) = if s == 0 {
+        (V3::z(), 0.0)
+    } else {
+        let mut rng = seed_rng(params.seed, segment, s);
+        let axis = random_axis(&mut rng);
+        let max = params.init_max_rate_rad_per_frame;
+        let slope: f64 = if max > 0.0 {
+            rng.random_range(-max..=max)
+        } else {
+            0.0
+        };
+        (axis, slope)
+    };
+    let f0 = data.frames[0] as f64;
+    data.frames
+        .iter()
+        .map(|&f| {
+            let phi = slope * (f as f64 - f0);
+            *UnitQuaternion::from_scaled_axis(axis * phi)
+                .to_rotation_matrix()
+                .matrix()
+        })
+        .collect()
+}
+
+/// The scaled-orthographic problem of eq. 7 for the given local points (all when `subset` is
+/// `None`), with centers `T_i`.
+fn ortho_problem(
+    data: &BodyData,
+    centers: &[V3],
+    active: &[bool],
+    subset: Option<&[usize]>,
+) -> Result<(ScaledOrtho, Vec<usize>), Error> {
+    let pts: Vec<usize> = match subset {
+        Some(s) => s.to_vec(),
+        None => (0..data.points.len()).collect(),
+    };
+    let mut local = vec![usize::MAX; data.points.len()];
+    for (i, &p) in pts.iter().enumerate() {
+        local[p] = i;
+    }
+    let frames: Vec<OrthoFrame> = data
+        .cams
+        .iter()
+        .map(|c| OrthoFrame {
+            axis_in_w: c.cam_from_w.row(2).transpose(),
+        })
+        .collect();
+    let mut sightings = vec![];
+    for (k, s) in data.sightings.iter().enumerate() {
+        if !active[k] || local[s.point] == usize::MAX {
+            continue;
+        }
+        let cam = &data.cams[s.frame];
+        let rel = cam.cam_from_w * (centers[s.frame] - cam.center_in_w);
+        let z = rel.z;
+        if !(z > 0.0) {
+            continue;
+        }
+        let x_axis = cam.cam_from_w.row(0).transpose();
+        let y_axis = cam.cam_from_w.row(1).transpose();
+        // W̃ = α (m − c) − P (T − C), lifted: g = Pᵀ W̃.
+        let wu = z * (s.uv[0] - cam.cx) / cam.fx - rel.x;
+        let wv = z * (s.uv[1] - cam.cy) / cam.fy - rel.y;
+        let f = (cam.fx * cam.fy).sqrt();
+        sightings.push(OrthoSighting {
+            frame: s.frame,
+            point: local[s.point],
+            g_in_w: x_axis * wu + y_axis * wv,
+            weight: (f / z) * (f / z),
+        });
+    }
+    let ortho = ScaledOrtho::new(frames, pts.len(), sightings).map_err(|e| Error::Degenerate {
+        reason: format!("scaled-orthographic init: {e}"),
+    })?;
+    Ok((ortho, pts))
+}
+
+/// The initial parameters of a moving body and the index of the winning seed.
+pub(crate) fn initialize_moving(
+    data: &BodyData,
+    rayspace: &RaySpace,
+    params: &Params,
+    segment: SegmentIdx,
+    active: &[bool],
+    point_active: &[bool],
+) -> Result<(BodyParam, usize), Error> {
+    let (centers, members) = rayspace_centers(data, rayspace, active)?;
+    let used: Vec<usize> = (0..data.points.len())
+        .filter(|&p| point_active[p])
+        .collect();
+    // Score the seeds on an evenly spaced subset of the points (all when few).
+    let m = params.init_score_points.max(1);
+    let subset: Vec<usize> = if used.len() <= m {
+        used.clone()
+    } else {
+        (0..m).map(|i| used[i * used.len() / m]).collect()
+    };
+    let (score, _) = ortho_problem(data, &centers, active, Some(&subset))?;
+    let costs: Vec<f64> = (0..params.init_seeds.max(1))
+        .into_par_iter()
+        .map(|s| score.cost(&seed_rotations(data, params, segment, s)))
+        .collect();
+    let mut best = 0;
+    for (s, c) in costs.iter().enumerate() {
+        if c < &costs[best] {
+            best = s;
+        }
+    }
+    let rotations = seed_rotations(data, params, segment, best);
+    let (full, pts) = ortho_problem(data, &centers, active, Some(&used))?;
+    let solve = full.solve(&rotations);
+    let mut shape = vec![V3::zeros(); data.points.len()];
+    for (i, &p) in pts.iter().enumerate() {
+        shape[p] = solve.shape[i];
+    }
+    // Gauge: the centroid of the used points at the body origin.
+    let centroid = used.iter().map(|&p| shape[p]).sum::<V3>() / used.len().max(1) as f64;
+    for x in &mut shape {
+        *x -= centroid;
+    }
+    // T_i = S̄_i − R_i X̄_vis(i): the ray-space center of the points seen in frame i, corrected
+    // for which points those are (ours; the seed takes T_i = S̄_i).
+    let translations: Vec<V3> = (0..data.frames.len())
+        .map(|f| {
+            let vis = &members[f];
+            let xbar = if vis.is_empty() {
+                V3::zeros()
+            } else {
+                vis.iter().map(|&p| shape[p]).sum::<V3>() / vis.len() as f64
+            };
+            centers[f] - rotations[f] * xbar
+        })
+        .collect();
+    let rotations = rotations
+        .iter()
+        .map(|r| UnitQuaternion::from_matrix(r))
+        .collect();
+    Ok((
+        BodyParam {
+            rotations,
+            translations,
+            shape,
+            origin_in_body: V3::zeros(),
+        },
+        best,
+    ))
+}
+
+/// The initial shape of a body fixed in w: each point's stationary triangulation, else the
+/// mean of its ray-space estimates; `None` for a point with neither.
+pub(crate) fn initialize_fixed(data: &BodyData, rayspace: &RaySpace) -> Vec<Option<V3>> {
+    data.points
+        .iter()
+        .map(|&p| {
+            let pr = rayspace.points.get(p)?;
+            if let Some(s) = pr.static_position {
+                return Some(s.coords);
+            }
+            if pr.estimates.is_empty() {
+                return None;
+            }
+            Some(
+                pr.estimates.iter().map(|e| e.p_in_w.coords).sum::<V3>()
+                    / pr.estimates.len() as f64,
+            )
+        })
+        .collect()
+}

@@ -1,0 +1,247 @@
+//! The parameters of the segment stage (`[segment]` in a run's `config.toml`).
+
+use crate::Error;
+use serde::{Deserialize, Serialize};
+
+/// The word `auto` in a config file (the untagged half of [`SegmentCount`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoWord {
+    /// Chosen from the data.
+    Auto,
+}
+
+/// How many segments to make: an integer or `auto` (`k = 22` or `k = "auto"` in TOML).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SegmentCount {
+    /// Exactly this many segments in total, the main-body segment included (fewer only when
+    /// there are fewer labelable points; more only when the affinity graph has more connected
+    /// components than that, since every component gets at least one segment).
+    Fixed(usize),
+    /// Per connected component, the largest eigengap of the normalized Laplacian among the
+    /// first [`Params::k_max`] eigenvalues (for recursive cuts: split while the best cut's
+    /// normalized-cut value is below [`Params::ncut_max`]).
+    Auto(AutoWord),
+}
+
+impl SegmentCount {
+    /// `auto`.
+    pub const AUTO: SegmentCount = SegmentCount::Auto(AutoWord::Auto);
+}
+
+/// Which pairwise affinity builds the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AffinityKind {
+    /// [`AffinityKind::Rigidity`] when a rayspace is given, [`AffinityKind::Lsa`] otherwise.
+    Auto,
+    /// 3D rigidity: the standard deviation, over the common frames, of the distance between
+    /// the two points' per-sighting rayspace estimates (zero for two points of one rigid
+    /// body), turned into a weight by local scaling. Needs the rayspace.
+    Rigidity,
+    /// Seed 001's choice: image range and 2D velocity over the common frames,
+    /// `w = exp(−(r/range_scale_px)² − (v/velocity_scale_px)²)`.
+    RangeVelocity,
+    /// Local subspace affinity (Yan & Pollefeys 2006) on complete affine tracks; needs no
+    /// camera. Points with missing sightings are left unlabeled.
+    Lsa,
+}
+
+/// How the embedding is split into segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// k smallest eigenvectors of the normalized Laplacian, rows normalized, k-means
+    /// (Ng, Jordan & Weiss 2001), the seed's choice.
+    Kmeans,
+    /// Recursive 2-way normalized cuts (Shi & Malik 2000): split the segment whose best
+    /// Fiedler-vector sweep cut has the smallest Ncut, until k segments.
+    RecursiveNcut,
+}
+
+/// How the main body (the stationary points) is found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MainBody {
+    /// The points the rayspace flags stationary form segment 0, kept only when their static
+    /// position reprojects through the known cameras with an RMS below
+    /// [`Params::main_body_max_rms_px`] over their whole track (a point close to a joint axis
+    /// moves too little between consecutive frames for the epipolar score but drifts over
+    /// the route). Without cameras: the flags alone.
+    Checked,
+    /// The rayspace's stationary flags alone.
+    Stationary,
+    /// No main-body segment: every point goes through the spectral step.
+    Off,
+}
+
+/// Parameters of the segment stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// Number of segments `k` (the main body included): an integer ≥ 1 or `auto`.
+    /// Default 22, seed 001's over-segmentation for the NMC; the pipeline sets 10 for a
+    /// fly-by (the stage cannot know the route).
+    pub k: SegmentCount,
+    /// Upper bound of k per connected component for `k = auto` (eigengap search). Default
+    /// 30, range ≥ 1.
+    pub k_max: usize,
+    /// The pairwise affinity. Default `auto` (rigidity with a rayspace, LSA without).
+    pub affinity: AffinityKind,
+    /// How the embedding is split. Default `kmeans`.
+    pub method: Method,
+    /// How the main body is found. Default `checked`.
+    pub main_body: MainBody,
+    /// Static-reprojection RMS above which a stationary-flagged point is not main body,
+    /// pixels. Default 1.2 (1.7 × the √2 σ RMS of a static point under the default σ = 0.5 px
+    /// noise; scale it with σ), range > 0.
+    pub main_body_max_rms_px: f64,
+    /// Pairs seeing fewer common frames get no affinity (range and rigidity). Default 5,
+    /// range ≥ 2.
+    pub min_common_frames: usize,
+    /// Neighbours kept per point in the sparse affinity graph (the graph is the union of the
+    /// k-nearest-neighbour lists, so degrees are ≥ this). 0 keeps every pair (dense graph,
+    /// O(P²) memory). Default 20.
+    pub neighbours: usize,
+    /// Rigidity: a point's neighbours are the most rigid among its this many nearest points
+    /// (mean 3D distance over the common frames), so that short overlaps far away, where
+    /// little relative motion happens, cannot outrank the point's own surroundings.
+    /// Default 60, range ≥ 1 (raised to `neighbours` when smaller).
+    pub rigidity_candidates: usize,
+    /// The neighbour whose dissimilarity sets a point's local scale σ_p in the rigidity
+    /// weight `exp(−x²/(σ_p σ_q))` (Zelnik-Manor & Perona 2004). Default 7, range ≥ 1.
+    pub scale_neighbour: usize,
+    /// Range scale of the range-and-velocity affinity, pixels. Default 60, range > 0.
+    pub range_scale_px: f64,
+    /// Velocity scale of the range-and-velocity affinity, pixels per frame. Default 1.0,
+    /// range > 0.
+    pub velocity_scale_px: f64,
+    /// LSA: nearest neighbours (by angle) that span each track's local subspace. Default 8,
+    /// range ≥ 1.
+    pub lsa_neighbours: usize,
+    /// LSA: dimension of each local subspace (4 for an affine camera and a rigid body).
+    /// Default 4, range ≥ 1.
+    pub lsa_subspace_dim: usize,
+    /// LSA: the model-selection weight κ for the projection rank when `k = auto`
+    /// (r = argmin λ²_{r+1}/Σ_{i≤r} λ²_i + κ r). With an integer k the rank is 4k. Default 1e-6,
+    /// range ≥ 0.
+    pub lsa_kappa: f64,
+    /// Connected components of the affinity graph with fewer points are left unlabeled: no
+    /// rigid motion can be fit to them. Default 3, range ≥ 1.
+    pub min_segment_points: usize,
+    /// k-means restarts (k-means++ initialisations); the lowest inertia wins. Default 10,
+    /// range ≥ 1.
+    pub kmeans_restarts: usize,
+    /// k-means iteration cap per restart. Default 100, range ≥ 1.
+    pub kmeans_max_iterations: u64,
+    /// Recursive cuts with `k = auto`: stop when the best cut has a normalized-cut value above
+    /// this. Default 0.1, range (0, 2].
+    pub ncut_max: f64,
+    /// Components up to this many points use faer's dense self-adjoint eigensolver; larger
+    /// ones Chebyshev-filtered subspace iteration on the sparse operator. Default 400, range ≥ 1.
+    pub dense_eigen_max: usize,
+    /// Seed of k-means and of the partial eigensolver's start vector. Default 1.
+    pub seed: u64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            k: SegmentCount::Fixed(22),
+            k_max: 30,
+            affinity: AffinityKind::Auto,
+            method: Method::Kmeans,
+            main_body: MainBody::Checked,
+            main_body_max_rms_px: 1.2,
+            min_common_frames: 5,
+            neighbours: 20,
+            rigidity_candidates: 60,
+            scale_neighbour: 7,
+            range_scale_px: 60.0,
+            velocity_scale_px: 1.0,
+            lsa_neighbours: 8,
+            lsa_subspace_dim: 4,
+            lsa_kappa: 1e-6,
+            min_segment_points: 3,
+            kmeans_restarts: 10,
+            kmeans_max_iterations: 100,
+            ncut_max: 0.1,
+            dense_eigen_max: 400,
+            seed: 1,
+        }
+    }
+}
+
+fn bad(field: &str, problem: impl Into<String>) -> Error {
+    Error::InvalidParam {
+        field: field.into(),
+        problem: problem.into(),
+    }
+}
+
+impl Params {
+    /// Checks every field's range; the error names the bad field.
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.k == SegmentCount::Fixed(0) {
+            return Err(bad("k", "must be at least 1 or `auto`"));
+        }
+        if self.k_max == 0 {
+            return Err(bad("k_max", "must be at least 1"));
+        }
+        if self.main_body_max_rms_px.is_nan() || self.main_body_max_rms_px <= 0.0 {
+            return Err(bad(
+                "main_body_max_rms_px",
+                format!("must be > 0 pixels, is {}", self.main_body_max_rms_px),
+            ));
+        }
+        if self.min_common_frames < 2 {
+            return Err(bad("min_common_frames", "must be at least 2"));
+        }
+        if self.rigidity_candidates == 0 {
+            return Err(bad("rigidity_candidates", "must be at least 1"));
+        }
+        if self.scale_neighbour == 0 {
+            return Err(bad("scale_neighbour", "must be at least 1"));
+        }
+        for (field, v) in [
+            ("range_scale_px", self.range_scale_px),
+            ("velocity_scale_px", self.velocity_scale_px),
+        ] {
+            if v.is_nan() || v <= 0.0 || v.is_infinite() {
+                return Err(bad(field, format!("must be a positive number, is {v}")));
+            }
+        }
+        if self.lsa_neighbours == 0 {
+            return Err(bad("lsa_neighbours", "must be at least 1"));
+        }
+        if self.lsa_subspace_dim == 0 {
+            return Err(bad("lsa_subspace_dim", "must be at least 1"));
+        }
+        if self.lsa_kappa.is_nan() || self.lsa_kappa < 0.0 || self.lsa_kappa.is_infinite() {
+            return Err(bad(
+                "lsa_kappa",
+                format!("must be ≥ 0, is {}", self.lsa_kappa),
+            ));
+        }
+        if self.min_segment_points == 0 {
+            return Err(bad("min_segment_points", "must be at least 1"));
+        }
+        if self.kmeans_restarts == 0 {
+            return Err(bad("kmeans_restarts", "must be at least 1"));
+        }
+        if self.kmeans_max_iterations == 0 {
+            return Err(bad("kmeans_max_iterations", "must be at least 1"));
+        }
+        if self.ncut_max.is_nan() || self.ncut_max <= 0.0 || self.ncut_max > 2.0 {
+            return Err(bad(
+                "ncut_max",
+                format!("must be in (0, 2], is {}", self.ncut_max),
+            ));
+        }
+        if self.dense_eigen_max == 0 {
+            return Err(bad("dense_eigen_max", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
