@@ -58,18 +58,31 @@ fn parse_stage(s: &str) -> Result<StageName, String> {
 /// the `--set`s.
 fn load_config(explicit: Option<&Path>, run_dir: &Path, sets: &[String]) -> Result<Config> {
     let folder = run_dir.join("config.toml");
-    let path = explicit.map(Path::to_path_buf).or_else(|| folder.exists().then_some(folder));
+    let path = explicit
+        .map(Path::to_path_buf)
+        .or_else(|| folder.exists().then_some(folder));
     let text = match &path {
-        Some(p) => Some(std::fs::read_to_string(p).with_context(|| format!("{}: cannot read the configuration", p.display()))?),
+        Some(p) => Some(
+            std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read the configuration", p.display()))?,
+        ),
         None => None,
     };
-    let source = path.as_ref().map_or("the default configuration".to_string(), |p| p.display().to_string());
+    let source = path
+        .as_ref()
+        .map_or("the default configuration".to_string(), |p| {
+            p.display().to_string()
+        });
     Ok(Config::resolve(text.as_deref(), &source, sets)?)
 }
 
 fn finish(report: &asfm_pipeline::RunReport, json: bool, quiet: bool) -> Result<()> {
     if json {
-        let eval = report.evaluation.as_ref().map(asfm_pipeline::evaluation_json).unwrap_or(serde_json::Value::Null);
+        let eval = report
+            .evaluation
+            .as_ref()
+            .map(asfm_pipeline::evaluation_json)
+            .unwrap_or(serde_json::Value::Null);
         println!("{}", serde_json::to_string_pretty(&eval)?);
         return Ok(());
     }
@@ -110,10 +123,18 @@ pub fn run(args: RunArgs, quiet: bool) -> Result<()> {
 /// `asfm stage`.
 pub fn stage(args: StageArgs, quiet: bool) -> Result<()> {
     if !args.run.join("manifest.json").exists() {
-        bail!("{}: not a run folder (no manifest.json); make one with `asfm run --out {}`", args.run.display(), args.run.display());
+        bail!(
+            "{}: not a run folder (no manifest.json); make one with `asfm run --out {}`",
+            args.run.display(),
+            args.run.display()
+        );
     }
     let config = load_config(None, &args.run, &args.sets)?;
-    let options = RunOptions { out: args.run.clone(), only: Some(args.name), ..Default::default() };
+    let options = RunOptions {
+        out: args.run.clone(),
+        only: Some(args.name),
+        ..Default::default()
+    };
     let bars = Bars::new(quiet);
     let report = asfm_pipeline::run(&config, &options, &bars)?;
     finish(&report, false, quiet)
@@ -123,8 +144,14 @@ pub fn stage(args: StageArgs, quiet: bool) -> Result<()> {
 pub fn inspect(file: &Path, json: bool, kind: Option<&str>) -> Result<()> {
     let expected = match kind {
         Some(k) => Some(asfm_types::ArtifactKind::from_name(k).ok_or_else(|| {
-            let names: Vec<_> = asfm_types::ArtifactKind::ALL.iter().map(|k| k.name()).collect();
-            anyhow::anyhow!("--kind {k}: not an artifact kind; the kinds are {}", names.join(", "))
+            let names: Vec<_> = asfm_types::ArtifactKind::ALL
+                .iter()
+                .map(|k| k.name())
+                .collect();
+            anyhow::anyhow!(
+                "--kind {k}: not an artifact kind; the kinds are {}",
+                names.join(", ")
+            )
         })?),
         None => None,
     };
@@ -151,11 +178,18 @@ pub fn inspect(file: &Path, json: bool, kind: Option<&str>) -> Result<()> {
     println!("  kind:           {}", h.kind);
     println!("  format version: {}", h.format_version);
     println!("  made by:        {} v{}", p.stage, p.stage_version);
-    println!("  params digest:  {}", asfm_io::digest_hex(&p.params_digest));
+    println!(
+        "  params digest:  {}",
+        asfm_io::digest_hex(&p.params_digest)
+    );
     for (n, d) in &p.inputs {
         println!("  input:          {n} {}", asfm_io::digest_hex(d));
     }
-    println!("  payload:        {} bytes, blake3 {}", h.payload_len, asfm_io::digest_hex(&h.payload_digest));
+    println!(
+        "  payload:        {} bytes, blake3 {}",
+        h.payload_len,
+        asfm_io::digest_hex(&h.payload_digest)
+    );
     for line in &report.summary {
         println!("  {line}");
     }
@@ -168,10 +202,15 @@ pub fn config(default: bool, file: Option<&Path>, sets: &[String]) -> Result<()>
         Config::resolve(None, "the default configuration", sets)?
     } else {
         let text = match file {
-            Some(p) => Some(std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?),
+            Some(p) => Some(
+                std::fs::read_to_string(p)
+                    .with_context(|| format!("{}: cannot read", p.display()))?,
+            ),
             None => None,
         };
-        let source = file.map_or("the default configuration".into(), |p| p.display().to_string());
+        let source = file.map_or("the default configuration".into(), |p| {
+            p.display().to_string()
+        });
         Config::resolve(text.as_deref(), &source, sets)?
     };
     print!("{}", config.to_commented_toml());

@@ -59,31 +59,53 @@ pub struct ExportArgs {
 /// `asfm import`.
 pub fn import(args: ImportArgs) -> Result<()> {
     let start = std::time::Instant::now();
-    let (observations, truth) = asfm_io::import_csv(&args.tracks, args.cameras.as_deref(), args.labels.as_deref())?;
+    let (observations, truth) = asfm_io::import_csv(
+        &args.tracks,
+        args.cameras.as_deref(),
+        args.labels.as_deref(),
+    )?;
     let summary = format!(
         "imported {} frames × {} points, {} sightings, cameras {}, labels {}",
         observations.frames(),
         observations.points(),
         observations.tracks.visible_count(),
-        if observations.has_cameras() { "known" } else { "none (affine tracks)" },
+        if observations.has_cameras() {
+            "known"
+        } else {
+            "none (affine tracks)"
+        },
         if truth.is_some() { "given" } else { "none" }
     );
-    asfm_pipeline::import(&args.out, observations, truth, start.elapsed().as_secs_f64())?;
-    println!("{summary}\nrun folder: {} (next: asfm run --out {})", args.out.display(), args.out.display());
+    asfm_pipeline::import(
+        &args.out,
+        observations,
+        truth,
+        start.elapsed().as_secs_f64(),
+    )?;
+    println!(
+        "{summary}\nrun folder: {} (next: asfm run --out {})",
+        args.out.display(),
+        args.out.display()
+    );
     Ok(())
 }
 
 fn load<A: asfm_types::Artifact>(run: &Path, name: &str) -> Result<A> {
     let path = asfm_pipeline::artifact_path(run, name);
     if !path.exists() {
-        bail!("{}: missing; run the pipeline first (`asfm run --out {}`)", path.display(), run.display());
+        bail!(
+            "{}: missing; run the pipeline first (`asfm run --out {}`)",
+            path.display(),
+            run.display()
+        );
     }
     Ok(asfm_io::read_artifact::<A>(&path)?.1)
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("{}: cannot create the folder", parent.display()))?;
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create the folder", parent.display()))?;
     }
     asfm_io::atomic_write(path, bytes)?;
     Ok(())
@@ -102,27 +124,44 @@ pub fn export(args: ExportArgs) -> Result<()> {
     match args.format {
         ExportFormat::Csv => {
             let obs: Observations = load(run, "observations")?;
-            put(out.join("tracks.csv"), asfm_io::export::tracks_csv(&obs).as_bytes())?;
+            put(
+                out.join("tracks.csv"),
+                asfm_io::export::tracks_csv(&obs).as_bytes(),
+            )?;
             if let Some(c) = asfm_io::export::cameras_csv(&obs) {
                 put(out.join("cameras.csv"), c.as_bytes())?;
             }
             if asfm_pipeline::artifact_path(run, "truth").exists() {
                 let truth: GroundTruth = load(run, "truth")?;
-                put(out.join("labels.csv"), asfm_io::export::labels_csv(&obs, &truth).as_bytes())?;
+                put(
+                    out.join("labels.csv"),
+                    asfm_io::export::labels_csv(&obs, &truth).as_bytes(),
+                )?;
             }
         }
         ExportFormat::Npy => {
             let obs: Observations = load(run, "observations")?;
-            put(out.join("trajectory.npy"), &asfm_io::export::trajectory_npy(&obs).map_err(anyhow::Error::msg)?)?;
+            put(
+                out.join("trajectory.npy"),
+                &asfm_io::export::trajectory_npy(&obs).map_err(anyhow::Error::msg)?,
+            )?;
             if asfm_pipeline::artifact_path(run, "model").exists() {
                 let model: ArticulatedModel = load(run, "model")?;
-                put(out.join("points.npy"), &asfm_io::export::points_npy(&model, obs.points()).map_err(anyhow::Error::msg)?)?;
-                put(out.join("angles.npy"), &asfm_io::export::angles_npy(&model).map_err(anyhow::Error::msg)?)?;
+                put(
+                    out.join("points.npy"),
+                    &asfm_io::export::points_npy(&model, obs.points())
+                        .map_err(anyhow::Error::msg)?,
+                )?;
+                put(
+                    out.join("angles.npy"),
+                    &asfm_io::export::angles_npy(&model).map_err(anyhow::Error::msg)?,
+                )?;
             }
         }
         ExportFormat::Ply => {
             let model: ArticulatedModel = load(run, "model")?;
-            let text = asfm_io::export::ply(&model, args.frame).map_err(|e| anyhow::anyhow!("--frame: {e}"))?;
+            let text = asfm_io::export::ply(&model, args.frame)
+                .map_err(|e| anyhow::anyhow!("--frame: {e}"))?;
             put(out.clone(), text.as_bytes())?;
         }
         ExportFormat::Urdf => {
@@ -139,7 +178,12 @@ pub fn export(args: ExportArgs) -> Result<()> {
         }
         ExportFormat::Json => {
             let model: ArticulatedModel = load(run, "model")?;
-            put(out.clone(), asfm_io::export::model_json(&model).map_err(anyhow::Error::msg)?.as_bytes())?;
+            put(
+                out.clone(),
+                asfm_io::export::model_json(&model)
+                    .map_err(anyhow::Error::msg)?
+                    .as_bytes(),
+            )?;
         }
     }
     for p in written {

@@ -97,7 +97,11 @@ fn main() -> std::process::ExitCode {
         Command::Inspect { file, json, kind } => commands::inspect(&file, json, kind.as_deref()),
         Command::Import(args) => io_commands::import(args),
         Command::Export(args) => io_commands::export(args),
-        Command::Config { default, config, sets } => commands::config(default, config.as_deref(), &sets),
+        Command::Config {
+            default,
+            config,
+            sets,
+        } => commands::config(default, config.as_deref(), &sets),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -13,7 +13,10 @@ pub struct Bars {
 
 impl Bars {
     pub fn new(quiet: bool) -> Self {
-        Self { bar: Mutex::new(None), quiet }
+        Self {
+            bar: Mutex::new(None),
+            quiet,
+        }
     }
 }
 
@@ -29,31 +32,31 @@ impl Progress for Bars {
                 .progress_chars("=> "),
         );
         bar.set_prefix(what.to_string());
-        if let Ok(mut slot) = self.bar.lock() {
-            if let Some(old) = slot.replace(bar) {
-                old.finish_and_clear();
-            }
+        if let Ok(mut slot) = self.bar.lock()
+            && let Some(old) = slot.replace(bar)
+        {
+            old.finish_and_clear();
         }
     }
     fn advance(&self, steps: u64) {
-        if let Ok(slot) = self.bar.lock() {
-            if let Some(b) = slot.as_ref() {
-                b.inc(steps);
-            }
+        if let Ok(slot) = self.bar.lock()
+            && let Some(b) = slot.as_ref()
+        {
+            b.inc(steps);
         }
     }
     fn message(&self, text: &str) {
-        if let Ok(slot) = self.bar.lock() {
-            if let Some(b) = slot.as_ref() {
-                b.set_message(text.to_string());
-            }
+        if let Ok(slot) = self.bar.lock()
+            && let Some(b) = slot.as_ref()
+        {
+            b.set_message(text.to_string());
         }
     }
     fn finish(&self) {
-        if let Ok(mut slot) = self.bar.lock() {
-            if let Some(b) = slot.take() {
-                b.finish_and_clear();
-            }
+        if let Ok(mut slot) = self.bar.lock()
+            && let Some(b) = slot.take()
+        {
+            b.finish_and_clear();
         }
     }
 }
@@ -70,6 +73,11 @@ impl Reporter for Bars {
             StageStatus::Oracle => "oracle",
             StageStatus::Imported => "imported",
         };
-        tracing::info!("{:<10} {:<8} {:>8.2} s", outcome.stage.as_str(), status, outcome.time_s);
+        tracing::info!(
+            "{:<10} {:<8} {:>8.2} s",
+            outcome.stage.as_str(),
+            status,
+            outcome.time_s
+        );
     }
 }

@@ -13,7 +13,12 @@ pub fn stages(report: &RunReport) -> String {
             StageStatus::Oracle => "oracle",
             StageStatus::Imported => "imported",
         };
-        out.push_str(&format!("{:<11} {:<10} {:>8.3}\n", o.stage.as_str(), status, o.time_s));
+        out.push_str(&format!(
+            "{:<11} {:<10} {:>8.3}\n",
+            o.stage.as_str(),
+            status,
+            o.time_s
+        ));
     }
     for (s, why) in &report.skipped {
         out.push_str(&format!("{:<11} {:<10} {}\n", s.as_str(), "skipped", why));
@@ -23,7 +28,13 @@ pub fn stages(report: &RunReport) -> String {
 
 /// The evaluation table: one metric a line, grouped, `-` where the run has none.
 pub fn evaluation(eval: &Evaluation) -> String {
-    let width = eval.metrics.keys().map(|k| k.len()).max().unwrap_or(10).max(10);
+    let width = eval
+        .metrics
+        .keys()
+        .map(|k| k.len())
+        .max()
+        .unwrap_or(10)
+        .max(10);
     let mut out = format!("{:<width$}  value\n", "metric");
     let mut last_group = "";
     for (key, value) in &eval.metrics {

@@ -7,7 +7,11 @@ use std::process::{Command, Output};
 const SMALL: [&str; 4] = ["--set", "sim.points=400", "--set", "sim.frames=30"];
 
 fn asfm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_asfm")).args(args).env("RUST_LOG", "error").output().expect("the asfm binary runs")
+    Command::new(env!("CARGO_BIN_EXE_asfm"))
+        .args(args)
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("the asfm binary runs")
 }
 
 fn ok(args: &[&str]) -> String {
@@ -25,9 +29,19 @@ fn ok(args: &[&str]) -> String {
 fn fails(args: &[&str]) -> String {
     let out = asfm(args);
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(1), "asfm {args:?} should exit 1; stderr:\n{stderr}");
-    assert!(!stderr.contains("panicked"), "asfm {args:?} panicked:\n{stderr}");
-    assert!(stderr.starts_with("error: "), "asfm {args:?}: no error message:\n{stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "asfm {args:?} should exit 1; stderr:\n{stderr}"
+    );
+    assert!(
+        !stderr.contains("panicked"),
+        "asfm {args:?} panicked:\n{stderr}"
+    );
+    assert!(
+        stderr.starts_with("error: "),
+        "asfm {args:?}: no error message:\n{stderr}"
+    );
     stderr
 }
 
@@ -36,7 +50,10 @@ fn manifest(dir: &Path) -> serde_json::Value {
 }
 
 fn status(dir: &Path, stage: &str) -> String {
-    manifest(dir)["stages"][stage]["status"].as_str().unwrap_or("absent").to_string()
+    manifest(dir)["stages"][stage]["status"]
+        .as_str()
+        .unwrap_or("absent")
+        .to_string()
 }
 
 fn artifacts(dir: &Path) -> Vec<(PathBuf, Vec<u8>, std::time::SystemTime)> {
@@ -58,13 +75,19 @@ fn artifacts(dir: &Path) -> Vec<(PathBuf, Vec<u8>, std::time::SystemTime)> {
 #[test]
 fn usage_errors_exit_2() {
     assert_eq!(asfm(&["frobnicate"]).status.code(), Some(2));
-    assert_eq!(asfm(&["run", "--until", "nosuchstage"]).status.code(), Some(2));
+    assert_eq!(
+        asfm(&["run", "--until", "nosuchstage"]).status.code(),
+        Some(2)
+    );
 }
 
 #[test]
 fn default_config_is_commented_toml_that_resolves_back() {
     let text = ok(&["config", "--default"]);
-    assert!(text.contains("# [sim]") && text.contains("noise_px"), "{text}");
+    assert!(
+        text.contains("# [sim]") && text.contains("noise_px"),
+        "{text}"
+    );
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("c.toml");
     std::fs::write(&file, &text).unwrap();
@@ -87,13 +110,20 @@ fn second_run_is_cached_and_a_set_reruns_only_that_stage_and_later() {
         assert_eq!(status(&out, stage), "ran", "{stage} on the first run");
     }
     let before = artifacts(&out);
-    assert!(before.len() >= 5, "expected observations, truth, rayspace, segmentation, evaluation");
+    assert!(
+        before.len() >= 5,
+        "expected observations, truth, rayspace, segmentation, evaluation"
+    );
 
     ok(&args);
     for stage in ["sim", "rayspace", "segment", "evaluate"] {
         assert_eq!(status(&out, stage), "cached", "{stage} on the second run");
     }
-    assert_eq!(artifacts(&out), before, "a cached run must leave every artifact's bytes and mtime alone");
+    assert_eq!(
+        artifacts(&out),
+        before,
+        "a cached run must leave every artifact's bytes and mtime alone"
+    );
 
     // A rayspace parameter: sim stays cached, rayspace and everything after it rerun.
     let mut changed = args.clone();
@@ -117,11 +147,19 @@ fn inspect_names_every_damage_and_never_panics() {
     let mut args = vec!["run", "--out", out.to_str().unwrap(), "--until", "sim"];
     args.extend(SMALL);
     let printed = ok(&args);
-    assert!(printed.contains("visible"), "the sim summary is printed:\n{printed}");
+    assert!(
+        printed.contains("visible"),
+        "the sim summary is printed:\n{printed}"
+    );
     let good = std::fs::read(out.join("observations.asfm")).unwrap();
     let text = ok(&["inspect", out.join("observations.asfm").to_str().unwrap()]);
     assert!(text.contains("kind:           observations"), "{text}");
-    let json: serde_json::Value = serde_json::from_str(&ok(&["inspect", "--json", out.join("truth.asfm").to_str().unwrap()])).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&ok(&[
+        "inspect",
+        "--json",
+        out.join("truth.asfm").to_str().unwrap(),
+    ]))
+    .unwrap();
     assert_eq!(json["kind"], "truth");
 
     let write = |name: &str, bytes: &[u8]| {
@@ -139,7 +177,12 @@ fn inspect_names_every_damage_and_never_panics() {
     let other = out.join("truth.asfm");
     let e = fails(&["inspect", "--kind", "observations", other.to_str().unwrap()]);
     assert!(e.contains("`truth`") && e.contains("`observations`"), "{e}");
-    let random = write("random.bin", &(0..4096u32).map(|i| (i * 7919 % 251) as u8).collect::<Vec<_>>());
+    let random = write(
+        "random.bin",
+        &(0..4096u32)
+            .map(|i| (i * 7919 % 251) as u8)
+            .collect::<Vec<_>>(),
+    );
     assert!(fails(&["inspect", random.to_str().unwrap()]).contains("not an asfm"));
     let mut newer = good.clone();
     newer[4] = 9;

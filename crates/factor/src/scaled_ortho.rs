@@ -257,7 +257,7 @@ impl ScaledOrtho {
 /// Solves the symmetric positive semi-definite 3 × 3 system, ridge-regularized when singular.
 fn solve3(a: &Matrix3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
     let tr = a.trace();
-    if !(tr > 0.0) {
+    if tr.is_nan() || tr <= 0.0 {
         return Vector3::zeros();
     }
     if let Some(ch) = a.cholesky() {

@@ -33,7 +33,12 @@ pub struct Provenance {
 impl Provenance {
     /// A provenance with no params digest and no inputs (tests, imports).
     pub fn new(stage: &str, stage_version: u32) -> Self {
-        Self { stage: stage.to_string(), stage_version, params_digest: [0; 32], inputs: vec![] }
+        Self {
+            stage: stage.to_string(),
+            stage_version,
+            params_digest: [0; 32],
+            inputs: vec![],
+        }
     }
 }
 
@@ -74,7 +79,9 @@ pub enum Error {
         path: PathBuf,
     },
     /// The file ends before the header or payload does.
-    #[error("{path}: truncated: {what} needs {expected} bytes but the file has {actual}; rerun the stage that made it")]
+    #[error(
+        "{path}: truncated: {what} needs {expected} bytes but the file has {actual}; rerun the stage that made it"
+    )]
     Truncated {
         /// The file.
         path: PathBuf,
@@ -86,7 +93,9 @@ pub enum Error {
         actual: u64,
     },
     /// Made by a newer asfm.
-    #[error("{path}: made by a newer asfm (format version {found}; this build reads version {supported}); upgrade asfm")]
+    #[error(
+        "{path}: made by a newer asfm (format version {found}; this build reads version {supported}); upgrade asfm"
+    )]
     NewerFormat {
         /// The file.
         path: PathBuf,
@@ -96,7 +105,9 @@ pub enum Error {
         supported: u16,
     },
     /// Made by an older asfm with no migration.
-    #[error("{path}: made by an older asfm (format version {found}; this build reads version {supported}); rerun the stage that made it")]
+    #[error(
+        "{path}: made by an older asfm (format version {found}; this build reads version {supported}); rerun the stage that made it"
+    )]
     OlderFormat {
         /// The file.
         path: PathBuf,
@@ -124,7 +135,9 @@ pub enum Error {
         found: ArtifactKind,
     },
     /// The payload's blake3 does not match the header.
-    #[error("{path}: payload checksum mismatch (the file was modified or damaged after it was written); rerun the stage that made it")]
+    #[error(
+        "{path}: payload checksum mismatch (the file was modified or damaged after it was written); rerun the stage that made it"
+    )]
     ChecksumMismatch {
         /// The file.
         path: PathBuf,
@@ -163,8 +176,11 @@ fn bincode_config() -> impl bincode::config::Config {
 
 /// Encodes an artifact as header + payload bytes.
 pub fn encode<A: Artifact>(value: &A, provenance: &Provenance) -> Result<Vec<u8>, Error> {
-    let payload = bincode::serde::encode_to_vec(value, bincode_config())
-        .map_err(|e| Error::Encode { kind: A::KIND, reason: e.to_string() })?;
+    let payload =
+        bincode::serde::encode_to_vec(value, bincode_config()).map_err(|e| Error::Encode {
+            kind: A::KIND,
+            reason: e.to_string(),
+        })?;
     let payload_digest: Digest = *blake3::hash(&payload).as_bytes();
     let mut header = Vec::with_capacity(256);
     header.extend_from_slice(&MAGIC);
@@ -217,13 +233,19 @@ impl<'a> Cursor<'a> {
         Ok(s)
     }
     fn u16(&mut self) -> Result<u16, Error> {
-        Ok(u16::from_le_bytes(self.take(2)?.try_into().expect("2 bytes")))
+        Ok(u16::from_le_bytes(
+            self.take(2)?.try_into().expect("2 bytes"),
+        ))
     }
     fn u32(&mut self) -> Result<u32, Error> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
     }
     fn u64(&mut self) -> Result<u64, Error> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
     fn digest(&mut self) -> Result<Digest, Error> {
         Ok(self.take(32)?.try_into().expect("32 bytes"))
@@ -248,15 +270,26 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, Error> {
     let mut c = Cursor { bytes, at: 4, path };
     let format_version = c.u16()?;
     if format_version > FORMAT_VERSION {
-        return Err(Error::NewerFormat { path: p(), found: format_version, supported: FORMAT_VERSION });
+        return Err(Error::NewerFormat {
+            path: p(),
+            found: format_version,
+            supported: FORMAT_VERSION,
+        });
     }
     if format_version < FORMAT_VERSION {
-        return Err(Error::OlderFormat { path: p(), found: format_version, supported: FORMAT_VERSION });
+        return Err(Error::OlderFormat {
+            path: p(),
+            found: format_version,
+            supported: FORMAT_VERSION,
+        });
     }
     let kind_code = c.u16()?;
     let header_len = c.u32()?;
     if (header_len as usize) < 12 + 8 {
-        return Err(Error::CorruptHeader { path: p(), reason: format!("header length {header_len} is too small") });
+        return Err(Error::CorruptHeader {
+            path: p(),
+            reason: format!("header length {header_len} is too small"),
+        });
     }
     if header_len as usize > bytes.len() {
         return Err(Error::Truncated {
@@ -269,11 +302,20 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, Error> {
     let body_end = header_len as usize - 8;
     let check = blake3::hash(&bytes[..body_end]);
     if check.as_bytes()[..8] != bytes[body_end..header_len as usize] {
-        return Err(Error::CorruptHeader { path: p(), reason: "header checksum mismatch".into() });
+        return Err(Error::CorruptHeader {
+            path: p(),
+            reason: "header checksum mismatch".into(),
+        });
     }
-    let kind = ArtifactKind::from_code(kind_code)
-        .ok_or_else(|| Error::CorruptHeader { path: p(), reason: format!("unknown artifact kind code {kind_code}") })?;
-    let mut c = Cursor { bytes: &bytes[..body_end], at: c.at, path };
+    let kind = ArtifactKind::from_code(kind_code).ok_or_else(|| Error::CorruptHeader {
+        path: p(),
+        reason: format!("unknown artifact kind code {kind_code}"),
+    })?;
+    let mut c = Cursor {
+        bytes: &bytes[..body_end],
+        at: c.at,
+        path,
+    };
     let stage = c.string()?;
     let stage_version = c.u32()?;
     let params_digest = c.digest()?;
@@ -286,12 +328,20 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, Error> {
     let payload_len = c.u64()?;
     let payload_digest = c.digest()?;
     if c.at != body_end {
-        return Err(Error::CorruptHeader { path: p(), reason: "header length disagrees with its fields".into() });
+        return Err(Error::CorruptHeader {
+            path: p(),
+            reason: "header length disagrees with its fields".into(),
+        });
     }
     Ok(Header {
         format_version,
         kind,
-        provenance: Provenance { stage, stage_version, params_digest, inputs },
+        provenance: Provenance {
+            stage,
+            stage_version,
+            params_digest,
+            inputs,
+        },
         payload_len,
         payload_digest,
         header_len,
@@ -319,7 +369,9 @@ fn verified_payload<'a>(bytes: &'a [u8], path: &Path) -> Result<(Header, &'a [u8
     }
     let payload = &bytes[start..];
     if *blake3::hash(payload).as_bytes() != header.payload_digest {
-        return Err(Error::ChecksumMismatch { path: path.to_path_buf() });
+        return Err(Error::ChecksumMismatch {
+            path: path.to_path_buf(),
+        });
     }
     Ok((header, payload))
 }
@@ -328,10 +380,18 @@ fn verified_payload<'a>(bytes: &'a [u8], path: &Path) -> Result<(Header, &'a [u8
 pub fn decode<A: Artifact>(bytes: &[u8], path: &Path) -> Result<(Header, A), Error> {
     let (header, payload) = verified_payload(bytes, path)?;
     if header.kind != A::KIND {
-        return Err(Error::WrongKind { path: path.to_path_buf(), expected: A::KIND, found: header.kind });
+        return Err(Error::WrongKind {
+            path: path.to_path_buf(),
+            expected: A::KIND,
+            found: header.kind,
+        });
     }
     let (value, used): (A, usize) = bincode::serde::decode_from_slice(payload, bincode_config())
-        .map_err(|e| Error::Decode { path: path.to_path_buf(), kind: A::KIND, reason: e.to_string() })?;
+        .map_err(|e| Error::Decode {
+            path: path.to_path_buf(),
+            kind: A::KIND,
+            reason: e.to_string(),
+        })?;
     if used != payload.len() {
         return Err(Error::Decode {
             path: path.to_path_buf(),
@@ -339,7 +399,10 @@ pub fn decode<A: Artifact>(bytes: &[u8], path: &Path) -> Result<(Header, A), Err
             reason: format!("{} bytes left after the value", payload.len() - used),
         });
     }
-    value.validate().map_err(|source| Error::Invalid { path: path.to_path_buf(), source })?;
+    value.validate().map_err(|source| Error::Invalid {
+        path: path.to_path_buf(),
+        source,
+    })?;
     Ok((header, value))
 }
 
@@ -350,7 +413,11 @@ pub(crate) fn verified<'a>(bytes: &'a [u8], path: &Path) -> Result<(Header, &'a 
 
 /// Reads, checks and decodes an artifact file.
 pub fn read_artifact<A: Artifact>(path: &Path) -> Result<(Header, A), Error> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), action: "reading", source })?;
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        action: "reading",
+        source,
+    })?;
     decode(&bytes, path)
 }
 
@@ -358,15 +425,26 @@ pub fn read_artifact<A: Artifact>(path: &Path) -> Result<(Header, A), Error> {
 /// payload checksum is not verified here.
 pub fn read_header(path: &Path) -> Result<Header, Error> {
     use std::io::Read;
-    let io = |source| Error::Io { path: path.to_path_buf(), action: "reading", source };
+    let io = |source| Error::Io {
+        path: path.to_path_buf(),
+        action: "reading",
+        source,
+    };
     let mut file = std::fs::File::open(path).map_err(io)?;
     let mut prefix = Vec::with_capacity(4096);
-    Read::by_ref(&mut file).take(64 * 1024).read_to_end(&mut prefix).map_err(io)?;
+    Read::by_ref(&mut file)
+        .take(64 * 1024)
+        .read_to_end(&mut prefix)
+        .map_err(io)?;
     parse_header(&prefix, path)
 }
 
 /// Encodes and atomically writes an artifact; returns its header.
-pub fn write_artifact<A: Artifact>(path: &Path, value: &A, provenance: &Provenance) -> Result<Header, Error> {
+pub fn write_artifact<A: Artifact>(
+    path: &Path,
+    value: &A,
+    provenance: &Provenance,
+) -> Result<Header, Error> {
     let bytes = encode(value, provenance)?;
     let header = parse_header(&bytes, path)?;
     atomic_write(path, &bytes)?;
@@ -376,12 +454,23 @@ pub fn write_artifact<A: Artifact>(path: &Path, value: &A, provenance: &Provenan
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename,
 /// fsync of the folder. A crash leaves the old file or the new one, never a mix.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "artifact".into());
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "artifact".into());
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let io = |action, source| Error::Io { path: path.to_path_buf(), action, source };
+    let io = |action, source| Error::Io {
+        path: path.to_path_buf(),
+        action,
+        source,
+    };
     let result = (|| {
-        let mut file = std::fs::File::create(&tmp).map_err(|e| io("creating a temporary file", e))?;
+        let mut file =
+            std::fs::File::create(&tmp).map_err(|e| io("creating a temporary file", e))?;
         file.write_all(bytes).map_err(|e| io("writing", e))?;
         file.sync_all().map_err(|e| io("syncing", e))?;
         drop(file);

@@ -42,7 +42,11 @@ pub fn cameras_csv(obs: &Observations) -> Option<String> {
 pub fn labels_csv(obs: &Observations, truth: &GroundTruth) -> String {
     let mut out = String::from("point,part\n");
     for (p, part) in truth.point_part.iter().enumerate() {
-        let _ = writeln!(out, "{},{part}", obs.point_ids.get(p).copied().unwrap_or(p as u64));
+        let _ = writeln!(
+            out,
+            "{},{part}",
+            obs.point_ids.get(p).copied().unwrap_or(p as u64)
+        );
     }
     out
 }
@@ -109,7 +113,9 @@ pub fn angles_npy(model: &ArticulatedModel) -> Result<Vec<u8>, String> {
     npy_bytes(&a)
 }
 
-fn npy_bytes<A: ndarray_npy::WritableElement, D: ndarray::Dimension>(a: &ndarray::Array<A, D>) -> Result<Vec<u8>, String> {
+fn npy_bytes<A: ndarray_npy::WritableElement, D: ndarray::Dimension>(
+    a: &ndarray::Array<A, D>,
+) -> Result<Vec<u8>, String> {
     use ndarray_npy::WriteNpyExt;
     let mut buf = Vec::new();
     a.write_npy(&mut buf).map_err(|e| e.to_string())?;
@@ -138,7 +144,10 @@ pub fn part_colour(part: usize) -> [u8; 3] {
 /// The recovered points of frame `frame` as an ASCII PLY point cloud coloured by part.
 pub fn ply(model: &ArticulatedModel, frame: usize) -> Result<String, String> {
     if frame >= model.w_from_part.len() {
-        return Err(format!("frame {frame} is outside the model's {} frames", model.w_from_part.len()));
+        return Err(format!(
+            "frame {frame} is outside the model's {} frames",
+            model.w_from_part.len()
+        ));
     }
     let n: usize = model.parts.iter().map(|p| p.points.len()).sum();
     let mut out = format!(
@@ -187,13 +196,24 @@ pub fn urdf(model: &ArticulatedModel, name: &str) -> Result<Urdf, String> {
     let mut link_from_part = vec![Iso3::identity(); n];
     for j in &model.joints {
         if j.kind == JointKind::Revolute {
-            link_from_part[j.child] = Iso3::translation(-j.location_in_child.x, -j.location_in_child.y, -j.location_in_child.z);
+            link_from_part[j.child] = Iso3::translation(
+                -j.location_in_child.x,
+                -j.location_in_child.y,
+                -j.location_in_child.z,
+            );
         }
     }
-    let mut out = format!("<?xml version=\"1.0\"?>\n<!-- written by asfm {} -->\n<robot name=\"{name}\">\n", env!("CARGO_PKG_VERSION"));
+    let mut out = format!(
+        "<?xml version=\"1.0\"?>\n<!-- written by asfm {} -->\n<robot name=\"{name}\">\n",
+        env!("CARGO_PKG_VERSION")
+    );
     let mut meshes = vec![];
     for (pi, part) in model.parts.iter().enumerate() {
-        let pts: Vec<P3> = part.shape_in_part.iter().map(|p| link_from_part[pi] * p).collect();
+        let pts: Vec<P3> = part
+            .shape_in_part
+            .iter()
+            .map(|p| link_from_part[pi] * p)
+            .collect();
         let [r, g, b] = part_colour(pi);
         let _ = writeln!(out, "  <link name=\"part_{pi}\">");
         if let Some(obj) = hull_obj(&pts) {
@@ -210,32 +230,64 @@ pub fn urdf(model: &ArticulatedModel, name: &str) -> Result<Urdf, String> {
         let _ = writeln!(out, "  </link>");
     }
     for (ji, j) in model.joints.iter().enumerate() {
-        let f = j.observed.iter().position(|o| *o).unwrap_or(0).min(model.w_from_part.len() - 1);
+        let f = j
+            .observed
+            .iter()
+            .position(|o| *o)
+            .unwrap_or(0)
+            .min(model.w_from_part.len() - 1);
         let q = j.angles.get(f).copied().unwrap_or(0.0);
         let w = &model.w_from_part[f];
-        let parent_link_from_child_link =
-            link_from_part[j.parent] * w[j.parent].inverse() * w[j.child] * link_from_part[j.child].inverse();
+        let parent_link_from_child_link = link_from_part[j.parent]
+            * w[j.parent].inverse()
+            * w[j.child]
+            * link_from_part[j.child].inverse();
         let axis = V3::from(j.axis_in_child).normalize();
         let (kind, origin) = match j.kind {
             JointKind::Revolute => {
                 let undo = Iso3::rotation(-axis * q);
                 ("revolute", parent_link_from_child_link * undo)
             }
-            JointKind::Prismatic => ("prismatic", parent_link_from_child_link * Iso3::translation(-axis.x * q, -axis.y * q, -axis.z * q)),
+            JointKind::Prismatic => (
+                "prismatic",
+                parent_link_from_child_link
+                    * Iso3::translation(-axis.x * q, -axis.y * q, -axis.z * q),
+            ),
             JointKind::Rigid => ("fixed", parent_link_from_child_link),
         };
         let t = origin.translation.vector;
         let (roll, pitch, yaw) = origin.rotation.euler_angles();
-        let observed: Vec<f64> = j.angles.iter().zip(&j.observed).filter(|(_, o)| **o).map(|(a, _)| *a).collect();
+        let observed: Vec<f64> = j
+            .angles
+            .iter()
+            .zip(&j.observed)
+            .filter(|(_, o)| **o)
+            .map(|(a, _)| *a)
+            .collect();
         let lo = observed.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = observed.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let _ = writeln!(out, "  <joint name=\"joint_{ji}\" type=\"{kind}\">");
-        let _ = writeln!(out, "    <parent link=\"part_{}\"/>\n    <child link=\"part_{}\"/>", j.parent, j.child);
-        let _ = writeln!(out, "    <origin xyz=\"{} {} {}\" rpy=\"{roll} {pitch} {yaw}\"/>", t.x, t.y, t.z);
+        let _ = writeln!(
+            out,
+            "    <parent link=\"part_{}\"/>\n    <child link=\"part_{}\"/>",
+            j.parent, j.child
+        );
+        let _ = writeln!(
+            out,
+            "    <origin xyz=\"{} {} {}\" rpy=\"{roll} {pitch} {yaw}\"/>",
+            t.x, t.y, t.z
+        );
         if j.kind != JointKind::Rigid {
             let _ = writeln!(out, "    <axis xyz=\"{} {} {}\"/>", axis.x, axis.y, axis.z);
-            let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 0.0) };
-            let _ = writeln!(out, "    <limit lower=\"{lo}\" upper=\"{hi}\" effort=\"0\" velocity=\"0\"/>");
+            let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+                (lo, hi)
+            } else {
+                (0.0, 0.0)
+            };
+            let _ = writeln!(
+                out,
+                "    <limit lower=\"{lo}\" upper=\"{hi}\" effort=\"0\" velocity=\"0\"/>"
+            );
         }
         let _ = writeln!(out, "  </joint>");
     }

@@ -3,7 +3,9 @@
 //! Every error names the file, the line (1-based, the header is line 1) and the column.
 
 use asfm_types::geom::{Iso3, Rot3, V3};
-use asfm_types::{Camera, ComponentTruth, GroundTruth, Intrinsics, Observations, PartTruth, TrajectoryMatrix};
+use asfm_types::{
+    Camera, ComponentTruth, GroundTruth, Intrinsics, Observations, PartTruth, TrajectoryMatrix,
+};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
@@ -33,7 +35,12 @@ pub enum ImportError {
 }
 
 fn bad(path: &Path, line: u64, column: &str, problem: impl Into<String>) -> ImportError {
-    ImportError::Bad { path: path.to_path_buf(), line, column: column.to_string(), problem: problem.into() }
+    ImportError::Bad {
+        path: path.to_path_buf(),
+        line,
+        column: column.to_string(),
+        problem: problem.into(),
+    }
 }
 
 /// A CSV file with named columns; rows come back as fields by column index.
@@ -45,8 +52,14 @@ struct Table {
 
 impl Table {
     fn read(path: &Path, required: &[&str]) -> Result<Table, ImportError> {
-        let file = std::fs::File::open(path).map_err(|source| ImportError::Io { path: path.to_path_buf(), source })?;
-        let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).flexible(false).from_reader(std::io::BufReader::new(file));
+        let file = std::fs::File::open(path).map_err(|source| ImportError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .flexible(false)
+            .from_reader(std::io::BufReader::new(file));
         let columns: Vec<String> = reader
             .headers()
             .map_err(|e| bad(path, 1, "header", format!("cannot read the header: {e}")))?
@@ -55,7 +68,15 @@ impl Table {
             .collect();
         for r in required {
             if !columns.iter().any(|c| c == r) {
-                return Err(bad(path, 1, r, format!("missing; the header must name the columns {}", required.join(","))));
+                return Err(bad(
+                    path,
+                    1,
+                    r,
+                    format!(
+                        "missing; the header must name the columns {}",
+                        required.join(",")
+                    ),
+                ));
             }
         }
         let mut rows = vec![];
@@ -67,7 +88,11 @@ impl Table {
             let line = rec.position().map_or(0, |p| p.line());
             rows.push((line, rec));
         }
-        Ok(Table { path: path.to_path_buf(), columns, rows })
+        Ok(Table {
+            path: path.to_path_buf(),
+            columns,
+            rows,
+        })
     }
 
     fn index(&self, name: &str) -> Option<usize> {
@@ -75,19 +100,37 @@ impl Table {
     }
 
     fn float(&self, line: u64, rec: &csv::StringRecord, name: &str) -> Result<f64, ImportError> {
-        let i = self.index(name).ok_or_else(|| bad(&self.path, 1, name, "missing"))?;
+        let i = self
+            .index(name)
+            .ok_or_else(|| bad(&self.path, 1, name, "missing"))?;
         let raw = rec.get(i).unwrap_or("");
-        let v: f64 = raw.parse().map_err(|_| bad(&self.path, line, name, format!("`{raw}` is not a number")))?;
+        let v: f64 = raw
+            .parse()
+            .map_err(|_| bad(&self.path, line, name, format!("`{raw}` is not a number")))?;
         if !v.is_finite() {
-            return Err(bad(&self.path, line, name, format!("`{raw}` is not finite; a missing sighting is a missing row")));
+            return Err(bad(
+                &self.path,
+                line,
+                name,
+                format!("`{raw}` is not finite; a missing sighting is a missing row"),
+            ));
         }
         Ok(v)
     }
 
     fn integer(&self, line: u64, rec: &csv::StringRecord, name: &str) -> Result<u64, ImportError> {
-        let i = self.index(name).ok_or_else(|| bad(&self.path, 1, name, "missing"))?;
+        let i = self
+            .index(name)
+            .ok_or_else(|| bad(&self.path, 1, name, "missing"))?;
         let raw = rec.get(i).unwrap_or("");
-        raw.parse().map_err(|_| bad(&self.path, line, name, format!("`{raw}` is not a non-negative integer")))
+        raw.parse().map_err(|_| {
+            bad(
+                &self.path,
+                line,
+                name,
+                format!("`{raw}` is not a non-negative integer"),
+            )
+        })
     }
 }
 
@@ -117,21 +160,45 @@ pub fn import_csv(
     };
     let frame_ids: Vec<u64> = match &cameras {
         Some(c) => c.keys().copied().collect(),
-        None => sightings.iter().map(|s| s.1).collect::<BTreeSet<_>>().into_iter().collect(),
+        None => sightings
+            .iter()
+            .map(|s| s.1)
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect(),
     };
-    let frame_idx: BTreeMap<u64, usize> = frame_ids.iter().enumerate().map(|(i, f)| (*f, i)).collect();
-    let point_ids: Vec<u64> = sightings.iter().map(|s| s.2).collect::<BTreeSet<_>>().into_iter().collect();
-    let point_idx: BTreeMap<u64, usize> = point_ids.iter().enumerate().map(|(i, p)| (*p, i)).collect();
+    let frame_idx: BTreeMap<u64, usize> =
+        frame_ids.iter().enumerate().map(|(i, f)| (*f, i)).collect();
+    let point_ids: Vec<u64> = sightings
+        .iter()
+        .map(|s| s.2)
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let point_idx: BTreeMap<u64, usize> =
+        point_ids.iter().enumerate().map(|(i, p)| (*p, i)).collect();
 
     let mut matrix = TrajectoryMatrix::new(frame_ids.len(), point_ids.len());
     let mut seen: BTreeMap<(usize, usize), u64> = BTreeMap::new();
     for (line, frame, point, uv) in &sightings {
         let Some(&f) = frame_idx.get(frame) else {
-            return Err(bad(tracks_path, *line, "frame", format!("frame {frame} has no camera in the cameras file")));
+            return Err(bad(
+                tracks_path,
+                *line,
+                "frame",
+                format!("frame {frame} has no camera in the cameras file"),
+            ));
         };
         let p = point_idx[point];
         if let Some(first) = seen.insert((f, p), *line) {
-            return Err(bad(tracks_path, *line, "point", format!("duplicate sighting of point {point} in frame {frame} (first on line {first})")));
+            return Err(bad(
+                tracks_path,
+                *line,
+                "point",
+                format!(
+                    "duplicate sighting of point {point} in frame {frame} (first on line {first})"
+                ),
+            ));
         }
         matrix.set(f, p, *uv);
     }
@@ -159,7 +226,10 @@ pub fn import_csv(
 }
 
 fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
-    let cols = ["frame", "time_s", "px", "py", "pz", "qw", "qx", "qy", "qz", "fx", "fy", "cx", "cy", "width", "height"];
+    let cols = [
+        "frame", "time_s", "px", "py", "pz", "qw", "qx", "qy", "qz", "fx", "fy", "cx", "cy",
+        "width", "height",
+    ];
     let t = Table::read(path, &cols)?;
     let has_sun = ["sx", "sy", "sz"].iter().all(|c| t.index(c).is_some());
     let mut out = BTreeMap::new();
@@ -170,7 +240,14 @@ fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
         let (qw, qx, qy, qz) = (f("qw")?, f("qx")?, f("qy")?, f("qz")?);
         let norm = (qw * qw + qx * qx + qy * qy + qz * qz).sqrt();
         if (norm - 1.0).abs() > 1e-6 {
-            return Err(bad(path, line, "qw", format!("the quaternion (qw,qx,qy,qz) has norm {norm:.9}, not 1; give the unit quaternion of w_from_cam")));
+            return Err(bad(
+                path,
+                line,
+                "qw",
+                format!(
+                    "the quaternion (qw,qx,qy,qz) has norm {norm:.9}, not 1; give the unit quaternion of w_from_cam"
+                ),
+            ));
         }
         let q = Rot3::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz));
         let intrinsics = Intrinsics {
@@ -183,7 +260,12 @@ fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
         };
         for (name, v) in [("fx", intrinsics.fx), ("fy", intrinsics.fy)] {
             if v <= 0.0 {
-                return Err(bad(path, line, name, format!("the focal length must be positive pixels, is {v}")));
+                return Err(bad(
+                    path,
+                    line,
+                    name,
+                    format!("the focal length must be positive pixels, is {v}"),
+                ));
             }
         }
         let sun_in_w = if has_sun {
@@ -197,12 +279,20 @@ fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
         };
         let camera = Camera {
             time_s: f("time_s")?,
-            w_from_cam: Iso3::from_parts(nalgebra::Translation3::new(f("px")?, f("py")?, f("pz")?), q),
+            w_from_cam: Iso3::from_parts(
+                nalgebra::Translation3::new(f("px")?, f("py")?, f("pz")?),
+                q,
+            ),
             intrinsics,
             sun_in_w,
         };
         if out.insert(frame, camera).is_some() {
-            return Err(bad(path, line, "frame", format!("frame {frame} has two cameras")));
+            return Err(bad(
+                path,
+                line,
+                "frame",
+                format!("frame {frame} has two cameras"),
+            ));
         }
     }
     Ok(out)
@@ -215,23 +305,64 @@ fn read_labels(path: &Path, point_idx: &BTreeMap<u64, usize>) -> Result<GroundTr
         let point = t.integer(*line, rec, "point")?;
         let part = t.integer(*line, rec, "part")?;
         let Some(&p) = point_idx.get(&point) else {
-            return Err(bad(path, *line, "point", format!("point {point} does not appear in the tracks")));
+            return Err(bad(
+                path,
+                *line,
+                "point",
+                format!("point {point} does not appear in the tracks"),
+            ));
         };
         if labels[p].replace(part).is_some() {
-            return Err(bad(path, *line, "point", format!("point {point} is labelled twice")));
+            return Err(bad(
+                path,
+                *line,
+                "point",
+                format!("point {point} is labelled twice"),
+            ));
         }
     }
     if let Some(p) = labels.iter().position(|l| l.is_none()) {
-        let id = point_idx.iter().find(|(_, i)| **i == p).map_or(0, |(id, _)| *id);
-        return Err(bad(path, 0, "point", format!("point {id} of the tracks has no label; label every point")));
+        let id = point_idx
+            .iter()
+            .find(|(_, i)| **i == p)
+            .map_or(0, |(id, _)| *id);
+        return Err(bad(
+            path,
+            0,
+            "point",
+            format!("point {id} of the tracks has no label; label every point"),
+        ));
     }
-    let parts: Vec<u64> = labels.iter().flatten().copied().collect::<BTreeSet<_>>().into_iter().collect();
+    let parts: Vec<u64> = labels
+        .iter()
+        .flatten()
+        .copied()
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
     let part_idx: BTreeMap<u64, usize> = parts.iter().enumerate().map(|(i, p)| (*p, i)).collect();
     let point_part: Vec<usize> = labels.iter().map(|l| part_idx[&l.unwrap_or(0)]).collect();
     Ok(GroundTruth {
-        components: parts.iter().enumerate().map(|(i, p)| ComponentTruth { name: format!("part_{p}"), parent: None, joint: None, part: i }).collect(),
+        components: parts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| ComponentTruth {
+                name: format!("part_{p}"),
+                parent: None,
+                joint: None,
+                part: i,
+            })
+            .collect(),
         joints: vec![],
-        parts: parts.iter().map(|p| PartTruth { name: format!("part_{p}"), components: vec![part_idx[p]], parent: None, joint: None }).collect(),
+        parts: parts
+            .iter()
+            .map(|p| PartTruth {
+                name: format!("part_{p}"),
+                components: vec![part_idx[p]],
+                parent: None,
+                joint: None,
+            })
+            .collect(),
         root_part: 0,
         point_component: point_part.clone(),
         point_part,

@@ -2,8 +2,8 @@
 
 use crate::container::{Error, Header, verified};
 use asfm_types::{
-    Artifact, ArtifactKind, ArticulatedModel, Evaluation, Factorization, GroundTruth, KinematicChain,
-    Merged, Observations, RaySpace, RigidBodies, Segmentation,
+    ArticulatedModel, Artifact, ArtifactKind, Evaluation, Factorization, GroundTruth,
+    KinematicChain, Merged, Observations, RaySpace, RigidBodies, Segmentation,
 };
 use std::path::Path;
 
@@ -19,10 +19,18 @@ pub struct InspectReport {
 /// Reads any artifact file, checks it fully (header, checksums, decoding, validation) and
 /// summarizes it. With `expected`, a file of another kind is an error.
 pub fn inspect(path: &Path, expected: Option<ArtifactKind>) -> Result<InspectReport, Error> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), action: "reading", source })?;
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        action: "reading",
+        source,
+    })?;
     let (header, _) = verified(&bytes, path)?;
     if let Some(kind) = expected.filter(|k| *k != header.kind) {
-        return Err(Error::WrongKind { path: path.to_path_buf(), expected: kind, found: header.kind });
+        return Err(Error::WrongKind {
+            path: path.to_path_buf(),
+            expected: kind,
+            found: header.kind,
+        });
     }
     fn sum<A: Artifact>(bytes: &[u8], path: &Path) -> Result<Vec<String>, Error> {
         crate::decode::<A>(bytes, path).map(|(_, a)| a.summary())

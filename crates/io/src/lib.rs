@@ -47,9 +47,9 @@ pub mod export;
 pub mod import;
 mod inspect;
 
-pub use container::{parse_header, 
+pub use container::{
     Digest, Error, FORMAT_VERSION, Header, MAGIC, Provenance, atomic_write, decode, digest_hex,
-    encode, read_artifact, read_header, write_artifact,
+    encode, parse_header, read_artifact, read_header, write_artifact,
 };
 pub use import::{ImportError, import_csv};
 pub use inspect::{InspectReport, inspect};

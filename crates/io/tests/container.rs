@@ -1,7 +1,9 @@
 //! The artifact container: round trips of every kind, pinned header bytes, and every failure a
 //! reader must name.
 
-use asfm_io::{Error, FORMAT_VERSION, Provenance, decode, encode, inspect, read_artifact, write_artifact};
+use asfm_io::{
+    Error, FORMAT_VERSION, Provenance, decode, encode, inspect, read_artifact, write_artifact,
+};
 use asfm_types::geom::{Iso3, P3, V3};
 use asfm_types::*;
 use std::collections::BTreeMap;
@@ -11,7 +13,14 @@ fn observations() -> Observations {
     let mut tracks = TrajectoryMatrix::new(2, 3);
     tracks.set(0, 0, [1.0, 2.0]);
     tracks.set(1, 2, [3.5, 4.25]);
-    let intrinsics = Intrinsics { fx: 800.0, fy: 800.0, cx: 512.0, cy: 512.0, width: 1024, height: 1024 };
+    let intrinsics = Intrinsics {
+        fx: 800.0,
+        fy: 800.0,
+        cx: 512.0,
+        cy: 512.0,
+        width: 1024,
+        height: 1024,
+    };
     let cam = |t: f64| Camera {
         time_s: t,
         w_from_cam: Iso3::translation(t, 0.0, -30.0),
@@ -30,8 +39,18 @@ fn observations() -> Observations {
 fn truth() -> GroundTruth {
     GroundTruth {
         components: vec![
-            ComponentTruth { name: "main".into(), parent: None, joint: None, part: 0 },
-            ComponentTruth { name: "panel".into(), parent: Some(0), joint: Some(0), part: 1 },
+            ComponentTruth {
+                name: "main".into(),
+                parent: None,
+                joint: None,
+                part: 0,
+            },
+            ComponentTruth {
+                name: "panel".into(),
+                parent: Some(0),
+                joint: Some(0),
+                part: 1,
+            },
         ],
         joints: vec![JointTruth {
             name: "joint_1".into(),
@@ -44,8 +63,18 @@ fn truth() -> GroundTruth {
             moving: true,
         }],
         parts: vec![
-            PartTruth { name: "main".into(), components: vec![0], parent: None, joint: None },
-            PartTruth { name: "panel".into(), components: vec![1], parent: Some(0), joint: Some(0) },
+            PartTruth {
+                name: "main".into(),
+                components: vec![0],
+                parent: None,
+                joint: None,
+            },
+            PartTruth {
+                name: "panel".into(),
+                components: vec![1],
+                parent: Some(0),
+                joint: Some(0),
+            },
         ],
         root_part: 0,
         point_component: vec![0, 0, 1],
@@ -59,7 +88,12 @@ fn truth() -> GroundTruth {
 }
 
 fn segmentation() -> Segmentation {
-    Segmentation { labels: vec![Some(0), Some(0), Some(1)], segments: 2, main_body: Some(0), method: "test".into() }
+    Segmentation {
+        labels: vec![Some(0), Some(0), Some(1)],
+        segments: 2,
+        main_body: Some(0),
+        method: "test".into(),
+    }
 }
 
 fn rigid() -> RigidBodies {
@@ -88,7 +122,10 @@ fn provenance() -> Provenance {
         stage: "rigid".into(),
         stage_version: 3,
         params_digest: [7; 32],
-        inputs: vec![("observations".into(), [1; 32]), ("segmentation".into(), [2; 32])],
+        inputs: vec![
+            ("observations".into(), [1; 32]),
+            ("segmentation".into(), [2; 32]),
+        ],
     }
 }
 
@@ -113,7 +150,10 @@ fn every_artifact_kind_round_trips() {
             stationary: true,
             behind_camera: false,
             static_position: Some(P3::new(1.0, 2.0, 3.0)),
-            estimates: vec![Sighting3 { frame: 0, p_in_w: P3::new(1.0, 2.0, 3.0) }],
+            estimates: vec![Sighting3 {
+                frame: 0,
+                p_in_w: P3::new(1.0, 2.0, 3.0),
+            }],
         }],
         gamma_s_px: 1.0,
     });
@@ -140,13 +180,29 @@ fn every_artifact_kind_round_trips() {
         components: 2,
         root: 0,
         parent: vec![None, Some(0)],
-        edges: vec![ChainEdge { parent: 0, child: 1, weight: 0.5 }],
+        edges: vec![ChainEdge {
+            parent: 0,
+            child: 1,
+            weight: 0.5,
+        }],
         isolated: vec![],
     });
     roundtrip(ArticulatedModel {
         parts: vec![
-            ModelPart { component: 0, points: vec![0, 1], shape_in_part: vec![P3::origin(); 2], parent: None, joint: None },
-            ModelPart { component: 1, points: vec![2], shape_in_part: vec![P3::origin()], parent: Some(0), joint: Some(0) },
+            ModelPart {
+                component: 0,
+                points: vec![0, 1],
+                shape_in_part: vec![P3::origin(); 2],
+                parent: None,
+                joint: None,
+            },
+            ModelPart {
+                component: 1,
+                points: vec![2],
+                shape_in_part: vec![P3::origin()],
+                parent: Some(0),
+                joint: Some(0),
+            },
         ],
         joints: vec![ModelJoint {
             parent: 0,
@@ -169,7 +225,10 @@ fn every_artifact_kind_round_trips() {
     let mut metrics = BTreeMap::new();
     metrics.insert("a.b".to_string(), Some(0.5));
     metrics.insert("a.c".to_string(), None);
-    roundtrip(Evaluation { metrics, notes: vec!["n".into()] });
+    roundtrip(Evaluation {
+        metrics,
+        notes: vec!["n".into()],
+    });
     roundtrip(Factorization {
         segments: vec![SegmentFactorization {
             segment: 0,
@@ -193,7 +252,8 @@ fn header_bytes_are_pinned() {
     expected.extend_from_slice(b"ASFM");
     expected.extend_from_slice(&1u16.to_le_bytes()); // format version
     expected.extend_from_slice(&4u16.to_le_bytes()); // kind: segmentation
-    let header_len: u32 = 4 + 2 + 2 + 4 + (2 + 5) + 4 + 32 + 2 + (2 + 12 + 32) + (2 + 12 + 32) + 8 + 32 + 8;
+    let header_len: u32 =
+        4 + 2 + 2 + 4 + (2 + 5) + 4 + 32 + 2 + (2 + 12 + 32) + (2 + 12 + 32) + 8 + 32 + 8;
     expected.extend_from_slice(&header_len.to_le_bytes());
     expected.extend_from_slice(&5u16.to_le_bytes());
     expected.extend_from_slice(b"rigid");
@@ -225,62 +285,107 @@ fn write_tmp(dir: &Path, name: &str, bytes: &[u8]) -> std::path::PathBuf {
 fn every_damage_is_named_and_none_panics() {
     let dir = tempfile::tempdir().unwrap();
     let good = encode(&segmentation(), &provenance()).unwrap();
-    let header_len = asfm_io::parse_header(&good, Path::new("x")).unwrap().header_len as usize;
+    let header_len = asfm_io::parse_header(&good, Path::new("x"))
+        .unwrap()
+        .header_len as usize;
 
     let truncated = write_tmp(dir.path(), "truncated.asfm", &good[..good.len() - 3]);
     let e = read_artifact::<Segmentation>(&truncated).unwrap_err();
-    assert!(matches!(e, Error::Truncated { what: "payload", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            Error::Truncated {
+                what: "payload",
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("truncated.asfm"), "{e}");
-    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "short.asfm", &good[..20])).unwrap_err();
+    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "short.asfm", &good[..20]))
+        .unwrap_err();
     assert!(matches!(e, Error::Truncated { what: "header", .. }), "{e}");
 
     let mut flipped = good.clone();
     let last = flipped.len() - 1;
     flipped[last] ^= 0x01;
-    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "flipped.asfm", &flipped)).unwrap_err();
+    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "flipped.asfm", &flipped))
+        .unwrap_err();
     assert!(matches!(e, Error::ChecksumMismatch { .. }), "{e}");
 
     let mut header_flip = good.clone();
     header_flip[header_len - 20] ^= 0x10;
-    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "hdr.asfm", &header_flip)).unwrap_err();
+    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "hdr.asfm", &header_flip))
+        .unwrap_err();
     assert!(matches!(e, Error::CorruptHeader { .. }), "{e}");
 
-    let other = write_tmp(dir.path(), "rigid.asfm", &encode(&rigid(), &provenance()).unwrap());
+    let other = write_tmp(
+        dir.path(),
+        "rigid.asfm",
+        &encode(&rigid(), &provenance()).unwrap(),
+    );
     let e = read_artifact::<Segmentation>(&other).unwrap_err();
     assert!(
-        matches!(e, Error::WrongKind { expected: ArtifactKind::Segmentation, found: ArtifactKind::Rigid, .. }),
+        matches!(
+            e,
+            Error::WrongKind {
+                expected: ArtifactKind::Segmentation,
+                found: ArtifactKind::Rigid,
+                ..
+            }
+        ),
         "{e}"
     );
 
-    let random: Vec<u8> = (0..500u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect();
-    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "random.bin", &random)).unwrap_err();
+    let random: Vec<u8> = (0..500u32)
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    let e =
+        read_artifact::<Segmentation>(&write_tmp(dir.path(), "random.bin", &random)).unwrap_err();
     assert!(matches!(e, Error::NotAsfm { .. }), "{e}");
     let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "empty.bin", &[])).unwrap_err();
     assert!(matches!(e, Error::NotAsfm { .. }), "{e}");
 
     let mut newer = good.clone();
     newer[4..6].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
-    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "newer.asfm", &newer)).unwrap_err();
+    let e =
+        read_artifact::<Segmentation>(&write_tmp(dir.path(), "newer.asfm", &newer)).unwrap_err();
     assert!(matches!(e, Error::NewerFormat { found: 2, .. }), "{e}");
     assert!(e.to_string().contains("newer"), "{e}");
 
     let mut older = good.clone();
     older[4..6].copy_from_slice(&0u16.to_le_bytes());
-    let e = read_artifact::<Segmentation>(&write_tmp(dir.path(), "older.asfm", &older)).unwrap_err();
+    let e =
+        read_artifact::<Segmentation>(&write_tmp(dir.path(), "older.asfm", &older)).unwrap_err();
     assert!(matches!(e, Error::OlderFormat { .. }), "{e}");
 
     let e = read_artifact::<Segmentation>(&dir.path().join("missing.asfm")).unwrap_err();
     assert!(matches!(e, Error::Io { .. }), "{e}");
 
     // A well-formed container whose value breaks its own invariants.
-    let bad = Segmentation { labels: vec![Some(5)], segments: 2, main_body: None, method: "x".into() };
-    let e = decode::<Segmentation>(&encode(&bad, &provenance()).unwrap(), Path::new("bad.asfm")).unwrap_err();
-    assert!(matches!(e, Error::Invalid { .. }) && e.to_string().contains("labels[0]"), "{e}");
+    let bad = Segmentation {
+        labels: vec![Some(5)],
+        segments: 2,
+        main_body: None,
+        method: "x".into(),
+    };
+    let e = decode::<Segmentation>(&encode(&bad, &provenance()).unwrap(), Path::new("bad.asfm"))
+        .unwrap_err();
+    assert!(
+        matches!(e, Error::Invalid { .. }) && e.to_string().contains("labels[0]"),
+        "{e}"
+    );
 
     // inspect reports the same failures without knowing the kind in advance.
-    assert!(matches!(inspect(&truncated, None), Err(Error::Truncated { .. })));
+    assert!(matches!(
+        inspect(&truncated, None),
+        Err(Error::Truncated { .. })
+    ));
     assert!(inspect(&other, None).is_ok());
-    assert!(matches!(inspect(&other, Some(ArtifactKind::Model)), Err(Error::WrongKind { .. })));
+    assert!(matches!(
+        inspect(&other, Some(ArtifactKind::Model)),
+        Err(Error::WrongKind { .. })
+    ));
 }
 
 /// Every prefix and every single-byte corruption of a file is an error, never a panic.
@@ -288,12 +393,18 @@ fn every_damage_is_named_and_none_panics() {
 fn no_prefix_or_byte_flip_panics() {
     let good = encode(&rigid(), &provenance()).unwrap();
     for cut in 0..good.len() {
-        assert!(decode::<RigidBodies>(&good[..cut], Path::new("cut")).is_err(), "prefix {cut} decoded");
+        assert!(
+            decode::<RigidBodies>(&good[..cut], Path::new("cut")).is_err(),
+            "prefix {cut} decoded"
+        );
     }
     for i in 0..good.len() {
         let mut bad = good.clone();
         bad[i] ^= 0xA5;
-        assert!(decode::<RigidBodies>(&bad, Path::new("flip")).is_err(), "flip at {i} decoded");
+        assert!(
+            decode::<RigidBodies>(&bad, Path::new("flip")).is_err(),
+            "flip at {i} decoded"
+        );
     }
 }
 
@@ -305,14 +416,25 @@ fn interrupted_write_leaves_old_artifact_or_none() {
     let path = dir.path().join("segmentation.asfm");
     // No artifact yet: simulate a crash after a partial temporary write (the rename never ran).
     let bytes = encode(&segmentation(), &provenance()).unwrap();
-    std::fs::write(dir.path().join(".segmentation.asfm.999.tmp"), &bytes[..bytes.len() / 2]).unwrap();
-    assert!(!path.exists(), "a crashed writer must not create the destination");
+    std::fs::write(
+        dir.path().join(".segmentation.asfm.999.tmp"),
+        &bytes[..bytes.len() / 2],
+    )
+    .unwrap();
+    assert!(
+        !path.exists(),
+        "a crashed writer must not create the destination"
+    );
 
     write_artifact(&path, &segmentation(), &provenance()).unwrap();
     let before = std::fs::read(&path).unwrap();
     // Crash again while replacing it.
     std::fs::write(dir.path().join(".segmentation.asfm.1000.tmp"), &bytes[..10]).unwrap();
-    assert_eq!(std::fs::read(&path).unwrap(), before, "the old artifact must survive");
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        before,
+        "the old artifact must survive"
+    );
     let (_, back): (_, Segmentation) = read_artifact(&path).unwrap();
     assert_eq!(back, segmentation());
 
@@ -345,7 +467,9 @@ fn interrupted_write_leaves_old_artifact_or_none() {
 /// Run only as the child of `interrupted_write_leaves_old_artifact_or_none`.
 #[test]
 fn writer_child_loop() {
-    let Ok(path) = std::env::var("ASFM_IO_WRITER_CHILD") else { return };
+    let Ok(path) = std::env::var("ASFM_IO_WRITER_CHILD") else {
+        return;
+    };
     let mut s = segmentation();
     s.labels = vec![Some(1); 2_000_000];
     loop {

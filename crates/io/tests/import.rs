@@ -12,20 +12,43 @@ fn scene() -> Observations {
     for f in 0..3 {
         for p in 0..4 {
             if (f + p) % 3 != 0 {
-                tracks.set(f, p, [100.0 + f as f64 * 1.25 + p as f64 / 3.0, 200.0 - 0.1 * p as f64]);
+                tracks.set(
+                    f,
+                    p,
+                    [
+                        100.0 + f as f64 * 1.25 + p as f64 / 3.0,
+                        200.0 - 0.1 * p as f64,
+                    ],
+                );
             }
         }
     }
-    let intrinsics = Intrinsics { fx: 1800.0, fy: 1790.5, cx: 512.0, cy: 511.5, width: 1024, height: 1024 };
+    let intrinsics = Intrinsics {
+        fx: 1800.0,
+        fy: 1790.5,
+        cx: 512.0,
+        cy: 511.5,
+        width: 1024,
+        height: 1024,
+    };
     let cameras = (0..3)
         .map(|f| Camera {
             time_s: 36.36 * f as f64,
-            w_from_cam: Iso3::new(V3::new(-25.0, f as f64 * 0.7, 0.1), V3::new(0.3, -1.2 + 0.01 * f as f64, 0.4)),
+            w_from_cam: Iso3::new(
+                V3::new(-25.0, f as f64 * 0.7, 0.1),
+                V3::new(0.3, -1.2 + 0.01 * f as f64, 0.4),
+            ),
             intrinsics,
             sun_in_w: Some(V3::new(1.0, 0.2 * f as f64, 0.0).normalize()),
         })
         .collect();
-    Observations { times_s: (0..3).map(|f| 36.36 * f as f64).collect(), cameras: Some(cameras), tracks, point_ids: vec![10, 11, 12, 13], source: "test".into() }
+    Observations {
+        times_s: (0..3).map(|f| 36.36 * f as f64).collect(),
+        cameras: Some(cameras),
+        tracks,
+        point_ids: vec![10, 11, 12, 13],
+        source: "test".into(),
+    }
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -46,7 +69,12 @@ fn export_then_import_is_exact() {
     assert_eq!(back.tracks, obs.tracks);
     assert_eq!(back.point_ids, obs.point_ids);
     assert_eq!(back.times_s, obs.times_s);
-    for (a, b) in back.cameras.unwrap().iter().zip(obs.cameras.as_ref().unwrap()) {
+    for (a, b) in back
+        .cameras
+        .unwrap()
+        .iter()
+        .zip(obs.cameras.as_ref().unwrap())
+    {
         assert_eq!(a.intrinsics, b.intrinsics);
         assert_eq!(a.w_from_cam.translation, b.w_from_cam.translation);
         assert!(a.w_from_cam.rotation.angle_to(&b.w_from_cam.rotation) < 1e-12);
@@ -57,7 +85,11 @@ fn export_then_import_is_exact() {
 #[test]
 fn rows_in_any_order_and_labels_give_a_labels_only_truth() {
     let dir = tempfile::tempdir().unwrap();
-    let t = write(dir.path(), "t.csv", "frame,point,u,v\n5,9,1,2\n2,7,3,4\n5,7,5,6\n");
+    let t = write(
+        dir.path(),
+        "t.csv",
+        "frame,point,u,v\n5,9,1,2\n2,7,3,4\n5,7,5,6\n",
+    );
     let l = write(dir.path(), "l.csv", "point,part\n9,1\n7,0\n");
     let (obs, truth) = import_csv(&t, None, Some(&l)).unwrap();
     assert!(!obs.has_cameras());
@@ -74,7 +106,12 @@ fn rows_in_any_order_and_labels_give_a_labels_only_truth() {
 fn expect_bad(err: ImportError, file: &str, line: u64, column: &str, words: &str) {
     let msg = err.to_string();
     match &err {
-        ImportError::Bad { path, line: l, column: c, problem } => {
+        ImportError::Bad {
+            path,
+            line: l,
+            column: c,
+            problem,
+        } => {
             assert!(path.ends_with(file), "{msg}");
             assert_eq!(*l, line, "{msg}");
             assert_eq!(c, column, "{msg}");
@@ -93,17 +130,47 @@ fn each_bad_input_is_named_by_file_line_and_column() {
 
     let e = import_csv(&write(d, "a.csv", "frame,point,u\n0,1,2\n"), None, None).unwrap_err();
     expect_bad(e, "a.csv", 1, "v", "missing");
-    let e = import_csv(&write(d, "b.csv", "frame,point,u,v\n0,1,2,3\n0,2,x7,3\n"), None, None).unwrap_err();
+    let e = import_csv(
+        &write(d, "b.csv", "frame,point,u,v\n0,1,2,3\n0,2,x7,3\n"),
+        None,
+        None,
+    )
+    .unwrap_err();
     expect_bad(e, "b.csv", 3, "u", "not a number");
-    let e = import_csv(&write(d, "c.csv", "frame,point,u,v\n0,1,NaN,3\n"), None, None).unwrap_err();
+    let e = import_csv(
+        &write(d, "c.csv", "frame,point,u,v\n0,1,NaN,3\n"),
+        None,
+        None,
+    )
+    .unwrap_err();
     expect_bad(e, "c.csv", 2, "u", "not finite");
-    let e = import_csv(&write(d, "d.csv", "frame,point,u,v\n0,1,2,inf\n"), None, None).unwrap_err();
+    let e = import_csv(
+        &write(d, "d.csv", "frame,point,u,v\n0,1,2,inf\n"),
+        None,
+        None,
+    )
+    .unwrap_err();
     expect_bad(e, "d.csv", 2, "v", "not finite");
-    let e = import_csv(&write(d, "e.csv", "frame,point,u,v\n0,1,2,3\n1,1,2,3\n0,1,4,5\n"), None, None).unwrap_err();
+    let e = import_csv(
+        &write(d, "e.csv", "frame,point,u,v\n0,1,2,3\n1,1,2,3\n0,1,4,5\n"),
+        None,
+        None,
+    )
+    .unwrap_err();
     expect_bad(e, "e.csv", 4, "point", "duplicate");
-    let e = import_csv(&write(d, "f.csv", "frame,point,u,v\n0,1,2,3\n7,1,2,3\n"), Some(&c), None).unwrap_err();
+    let e = import_csv(
+        &write(d, "f.csv", "frame,point,u,v\n0,1,2,3\n7,1,2,3\n"),
+        Some(&c),
+        None,
+    )
+    .unwrap_err();
     expect_bad(e, "f.csv", 3, "frame", "no camera");
-    let e = import_csv(&write(d, "g.csv", "frame,point,u,v\n-1,1,2,3\n"), None, None).unwrap_err();
+    let e = import_csv(
+        &write(d, "g.csv", "frame,point,u,v\n-1,1,2,3\n"),
+        None,
+        None,
+    )
+    .unwrap_err();
     expect_bad(e, "g.csv", 2, "frame", "integer");
 
     let mut lines: Vec<String> = cams.lines().map(String::from).collect();
@@ -112,14 +179,32 @@ fn each_bad_input_is_named_by_file_line_and_column() {
     lines[2] = fields.join(",");
     let bad_q = write(d, "badq.csv", &(lines.join("\n") + "\n"));
     let t = write(d, "t.csv", "frame,point,u,v\n0,1,2,3\n");
-    expect_bad(import_csv(&t, Some(&bad_q), None).unwrap_err(), "badq.csv", 3, "qw", "norm");
+    expect_bad(
+        import_csv(&t, Some(&bad_q), None).unwrap_err(),
+        "badq.csv",
+        3,
+        "qw",
+        "norm",
+    );
 
     let l = write(d, "labels.csv", "point,part\n1,0\n99,1\n");
-    expect_bad(import_csv(&t, None, Some(&l)).unwrap_err(), "labels.csv", 3, "point", "does not appear");
+    expect_bad(
+        import_csv(&t, None, Some(&l)).unwrap_err(),
+        "labels.csv",
+        3,
+        "point",
+        "does not appear",
+    );
 
     let ragged = write(d, "ragged.csv", "frame,point,u,v\n0,1,2\n");
-    assert!(matches!(import_csv(&ragged, None, None).unwrap_err(), ImportError::Bad { .. }));
-    assert!(matches!(import_csv(&d.join("none.csv"), None, None).unwrap_err(), ImportError::Io { .. }));
+    assert!(matches!(
+        import_csv(&ragged, None, None).unwrap_err(),
+        ImportError::Bad { .. }
+    ));
+    assert!(matches!(
+        import_csv(&d.join("none.csv"), None, None).unwrap_err(),
+        ImportError::Io { .. }
+    ));
 }
 
 #[test]

@@ -31,38 +31,69 @@ fn model() -> ArticulatedModel {
     let base = Iso3::translation(0.5, -0.2, 0.1);
     let w_from_part: Vec<Vec<Iso3>> = (0..4)
         .map(|f| {
-            let parent_from_child = Iso3::from_parts(Translation3::from(j_p.coords), UnitQuaternion::identity())
-                * Iso3::rotation(axis_p * angles[f])
-                * Iso3::from_parts(Translation3::identity(), r0)
-                * Iso3::translation(-j_c.x, -j_c.y, -j_c.z);
+            let parent_from_child =
+                Iso3::from_parts(Translation3::from(j_p.coords), UnitQuaternion::identity())
+                    * Iso3::rotation(axis_p * angles[f])
+                    * Iso3::from_parts(Translation3::identity(), r0)
+                    * Iso3::translation(-j_c.x, -j_c.y, -j_c.z);
             let panel = base * parent_from_child;
             let slider = panel * Iso3::translation(0.2 + slides[f], 0.0, 0.3);
             vec![base, panel, slider]
         })
         .collect();
-    let joint = |parent, child, kind, axis_in_parent, axis_in_child: V3, lp, lc, angles: &Vec<f64>| ModelJoint {
-        parent,
-        child,
-        kind,
-        axis_in_parent,
-        axis_in_child,
-        location_in_parent: lp,
-        location_in_child: lc,
-        angles: angles.clone(),
-        observed: vec![true; 4],
-        range: 0.9,
-        axis_std_rad: None,
-        location_std: None,
-    };
+    let joint =
+        |parent, child, kind, axis_in_parent, axis_in_child: V3, lp, lc, angles: &Vec<f64>| {
+            ModelJoint {
+                parent,
+                child,
+                kind,
+                axis_in_parent,
+                axis_in_child,
+                location_in_parent: lp,
+                location_in_child: lc,
+                angles: angles.clone(),
+                observed: vec![true; 4],
+                range: 0.9,
+                axis_std_rad: None,
+                location_std: None,
+            }
+        };
     ArticulatedModel {
         parts: vec![
-            ModelPart { component: 0, points: (0..8).collect(), shape_in_part: cube(V3::zeros()), parent: None, joint: None },
-            ModelPart { component: 1, points: (8..16).collect(), shape_in_part: cube(V3::new(0.0, -1.0, 0.0)), parent: Some(0), joint: Some(0) },
-            ModelPart { component: 2, points: (16..24).collect(), shape_in_part: cube(V3::new(0.0, 0.0, 0.5)), parent: Some(1), joint: Some(1) },
+            ModelPart {
+                component: 0,
+                points: (0..8).collect(),
+                shape_in_part: cube(V3::zeros()),
+                parent: None,
+                joint: None,
+            },
+            ModelPart {
+                component: 1,
+                points: (8..16).collect(),
+                shape_in_part: cube(V3::new(0.0, -1.0, 0.0)),
+                parent: Some(0),
+                joint: Some(0),
+            },
+            ModelPart {
+                component: 2,
+                points: (16..24).collect(),
+                shape_in_part: cube(V3::new(0.0, 0.0, 0.5)),
+                parent: Some(1),
+                joint: Some(1),
+            },
         ],
         joints: vec![
             joint(0, 1, JointKind::Revolute, axis_p, axis_c, j_p, j_c, &angles),
-            joint(1, 2, JointKind::Prismatic, slide_axis, slide_axis, P3::origin(), P3::origin(), &slides),
+            joint(
+                1,
+                2,
+                JointKind::Prismatic,
+                slide_axis,
+                slide_axis,
+                P3::origin(),
+                P3::origin(),
+                &slides,
+            ),
         ],
         root: 0,
         w_from_part,
@@ -72,7 +103,10 @@ fn model() -> ArticulatedModel {
 
 fn pose(origin: &urdf_rs::Pose) -> Iso3 {
     let t = Translation3::new(origin.xyz[0], origin.xyz[1], origin.xyz[2]);
-    Iso3::from_parts(t, UnitQuaternion::from_euler_angles(origin.rpy[0], origin.rpy[1], origin.rpy[2]))
+    Iso3::from_parts(
+        t,
+        UnitQuaternion::from_euler_angles(origin.rpy[0], origin.rpy[1], origin.rpy[2]),
+    )
 }
 
 #[test]
@@ -86,7 +120,10 @@ fn urdf_parses_back_and_reproduces_the_model_poses() {
     let rev = &robot.joints[0];
     assert!(matches!(rev.joint_type, urdf_rs::JointType::Revolute));
     let axis = Vector3::new(rev.axis.xyz[0], rev.axis.xyz[1], rev.axis.xyz[2]);
-    assert!((axis - m.joints[0].axis_in_child.normalize()).norm() < 1e-12, "revolute axis {axis:?}");
+    assert!(
+        (axis - m.joints[0].axis_in_child.normalize()).norm() < 1e-12,
+        "revolute axis {axis:?}"
+    );
     assert!((rev.limit.lower - (-0.4)).abs() < 1e-12 && (rev.limit.upper - 0.5).abs() < 1e-12);
     let pri = &robot.joints[1];
     assert!(matches!(pri.joint_type, urdf_rs::JointType::Prismatic));
@@ -98,12 +135,14 @@ fn urdf_parses_back_and_reproduces_the_model_poses() {
     for f in 0..4 {
         let q = m.joints[0].angles[f];
         let base_from_panel_link = pose(&rev.origin) * Iso3::rotation(axis * q);
-        let expect = m.w_from_part[f][0].inverse() * m.w_from_part[f][1] * link_from_panel.inverse();
+        let expect =
+            m.w_from_part[f][0].inverse() * m.w_from_part[f][1] * link_from_panel.inverse();
         let err = (base_from_panel_link.to_homogeneous() - expect.to_homogeneous()).norm();
         assert!(err < 1e-9, "frame {f}: revolute joint pose off by {err:e}");
         let d = m.joints[1].angles[f];
         let s_axis = Vector3::new(pri.axis.xyz[0], pri.axis.xyz[1], pri.axis.xyz[2]);
-        let panel_link_from_slider = pose(&pri.origin) * Iso3::translation(s_axis.x * d, s_axis.y * d, s_axis.z * d);
+        let panel_link_from_slider =
+            pose(&pri.origin) * Iso3::translation(s_axis.x * d, s_axis.y * d, s_axis.z * d);
         let expect = link_from_panel * m.w_from_part[f][1].inverse() * m.w_from_part[f][2];
         let err = (panel_link_from_slider.to_homogeneous() - expect.to_homogeneous()).norm();
         assert!(err < 1e-9, "frame {f}: prismatic joint pose off by {err:e}");

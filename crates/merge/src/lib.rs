@@ -166,6 +166,11 @@ pub struct Params {
     /// The cost the test compares: `normalized` (default, asfm-rigid's), or the experimental
     /// `per_side` and `all_points`; see [`MergeCost`].
     pub merge_cost: MergeCost,
+    /// A union is rejected, whatever its cost, when its fit rejects as outliers more than this
+    /// fraction of either side's points, in [0, 1]. Default 0.1. Why: the rigid cost counts
+    /// inliers only, so a large segment fitted together with a small segment of another part
+    /// rejects the small one's points and still looks rigid.
+    pub max_rejected_fraction: f64,
     /// The full rigid-body parameters (final refits). Default: asfm-rigid's defaults.
     pub rigid: RigidParams,
     /// The reduced-effort rigid-body parameters of the merge trials. Default: asfm-rigid's
@@ -183,6 +188,7 @@ impl Default for Params {
             max_rounds: 100,
             refit_merged: true,
             merge_cost: MergeCost::Normalized,
+            max_rejected_fraction: 0.1,
             rigid: RigidParams::default(),
             trial_rigid: trial_rigid_default(),
         }
@@ -199,6 +205,15 @@ fn bad(field: &str, problem: String) -> Error {
 impl Params {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
+        if !(0.0..=1.0).contains(&self.max_rejected_fraction) {
+            return Err(bad(
+                "max_rejected_fraction",
+                format!(
+                    "must be a fraction in [0, 1], is {}",
+                    self.max_rejected_fraction
+                ),
+            ));
+        }
         if !(self.gamma_c.is_finite() && self.gamma_c > 0.0) {
             return Err(bad(
                 "gamma_c",

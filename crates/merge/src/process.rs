@@ -33,6 +33,23 @@ struct TrialResult {
     body: Result<RigidBody, String>,
     cost_union: f64,
     threshold: f64,
+    /// The larger of the two sides' fractions of points the union rejected as outliers.
+    rejected_fraction: f64,
+}
+
+/// The fraction of `points` that `body` holds as outliers (or does not hold at all).
+fn rejected_fraction(body: &RigidBody, points: &[usize]) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let rejected = points
+        .iter()
+        .filter(|p| match body.points.binary_search(p) {
+            Ok(k) => !body.inlier[k],
+            Err(_) => true,
+        })
+        .count();
+    rejected as f64 / points.len() as f64
 }
 
 fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
@@ -190,6 +207,9 @@ pub fn merge_with(
                         params.gamma_c * 0.5 * (ca.cost + cb.cost),
                     ),
                 };
+                let rejected_fraction = body.as_ref().map_or(1.0, |u| {
+                    rejected_fraction(u, &ca.points).max(rejected_fraction(u, &cb.points))
+                });
                 progress.advance(1);
                 TrialResult {
                     a,
@@ -198,6 +218,7 @@ pub fn merge_with(
                     body,
                     cost_union,
                     threshold,
+                    rejected_fraction,
                 }
             })
             .collect();
@@ -206,7 +227,10 @@ pub fn merge_with(
         let mut passed: Vec<usize> = (0..results.len())
             .filter(|&i| {
                 let r = &results[i];
-                r.body.is_ok() && r.cost_union.is_finite() && r.cost_union < r.threshold
+                r.body.is_ok()
+                    && r.cost_union.is_finite()
+                    && r.cost_union < r.threshold
+                    && r.rejected_fraction <= params.max_rejected_fraction
             })
             .collect();
         passed.sort_by(|&i, &j| {

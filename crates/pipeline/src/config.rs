@@ -30,15 +30,42 @@ pub struct Config {
 
 /// Where each table's parameters are documented (printed into the commented TOML).
 const TABLE_DOCS: [(&str, &str); 9] = [
-    ("sim", "Stage 0: nominal satellite, route, Sun, visibility and camera. Docs: asfm_sim::Params."),
-    ("rayspace", "Epipolar scores, stationary points, ray-space depths (seed 001 eqs. 1-4). Docs: asfm_rayspace::Params."),
-    ("segment", "Spectral segmentation (affinity, k, k-means restarts). Docs: asfm_segment::Params."),
-    ("rigid", "Per-segment rigid-body optimization (seed 001 eqs. 5-10). Docs: asfm_rigid::Params."),
-    ("merge", "Merging of over-segmented parts (γc and trials). Docs: asfm_merge::Params."),
-    ("chain", "Minimum spanning tree kinematic chain. Docs: asfm_chain::Params."),
-    ("articulate", "Revolute joints and Incremental Joint Addition. Docs: asfm_articulate::Params."),
-    ("factor", "Affine factorization for tracks without cameras. Docs: asfm_factor::Params."),
-    ("evaluate", "Metrics and workspace grid. Docs: asfm_metrics::Params."),
+    (
+        "sim",
+        "Stage 0: nominal satellite, route, Sun, visibility and camera. Docs: asfm_sim::Params.",
+    ),
+    (
+        "rayspace",
+        "Epipolar scores, stationary points, ray-space depths (seed 001 eqs. 1-4). Docs: asfm_rayspace::Params.",
+    ),
+    (
+        "segment",
+        "Spectral segmentation (affinity, k, k-means restarts). Docs: asfm_segment::Params.",
+    ),
+    (
+        "rigid",
+        "Per-segment rigid-body optimization (seed 001 eqs. 5-10). Docs: asfm_rigid::Params.",
+    ),
+    (
+        "merge",
+        "Merging of over-segmented parts (γc and trials). Docs: asfm_merge::Params.",
+    ),
+    (
+        "chain",
+        "Minimum spanning tree kinematic chain. Docs: asfm_chain::Params.",
+    ),
+    (
+        "articulate",
+        "Revolute joints and Incremental Joint Addition. Docs: asfm_articulate::Params.",
+    ),
+    (
+        "factor",
+        "Affine factorization for tracks without cameras. Docs: asfm_factor::Params.",
+    ),
+    (
+        "evaluate",
+        "Metrics and workspace grid. Docs: asfm_metrics::Params.",
+    ),
 ];
 
 impl Config {
@@ -47,7 +74,10 @@ impl Config {
     /// fly-by and 22 for the NMC (seed 001) unless set.
     pub fn resolve(text: Option<&str>, source: &str, sets: &[String]) -> Result<Config, Error> {
         let mut value: toml::Table = match text {
-            Some(t) => toml::from_str(t).map_err(|e| Error::Config { source_name: source.to_string(), reason: e.to_string() })?,
+            Some(t) => toml::from_str(t).map_err(|e| Error::Config {
+                source_name: source.to_string(),
+                reason: e.to_string(),
+            })?,
             None => toml::Table::new(),
         };
         let defaults = toml::Table::try_from(Config::default()).map_err(|e| Error::Config {
@@ -58,23 +88,33 @@ impl Config {
             apply_set(&mut value, &defaults, set)?;
         }
         apply_route_defaults(&mut value);
-        let text = toml::to_string(&value).map_err(|e| Error::Config { source_name: source.to_string(), reason: e.to_string() })?;
-        let config: Config =
-            toml::from_str(&text).map_err(|e| Error::Config { source_name: source.to_string(), reason: e.to_string() })?;
+        let text = toml::to_string(&value).map_err(|e| Error::Config {
+            source_name: source.to_string(),
+            reason: e.to_string(),
+        })?;
+        let config: Config = toml::from_str(&text).map_err(|e| Error::Config {
+            source_name: source.to_string(),
+            reason: e.to_string(),
+        })?;
         config.validate()?;
         Ok(config)
     }
 
     /// Checks every stage's params; the error names the stage and field.
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |stage: &str, e: &dyn std::fmt::Display| Error::Params { stage: stage.to_string(), reason: e.to_string() };
+        let bad = |stage: &str, e: &dyn std::fmt::Display| Error::Params {
+            stage: stage.to_string(),
+            reason: e.to_string(),
+        };
         self.sim.validate().map_err(|e| bad("sim", &e))?;
         self.rayspace.validate().map_err(|e| bad("rayspace", &e))?;
         self.segment.validate().map_err(|e| bad("segment", &e))?;
         self.rigid.validate().map_err(|e| bad("rigid", &e))?;
         self.merge.validate().map_err(|e| bad("merge", &e))?;
         self.chain.validate().map_err(|e| bad("chain", &e))?;
-        self.articulate.validate().map_err(|e| bad("articulate", &e))?;
+        self.articulate
+            .validate()
+            .map_err(|e| bad("articulate", &e))?;
         self.factor.validate().map_err(|e| bad("factor", &e))?;
         self.evaluate.validate().map_err(|e| bad("evaluate", &e))?;
         Ok(())
@@ -82,7 +122,8 @@ impl Config {
 
     /// The configuration as TOML.
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# could not serialize the configuration: {e}\n"))
+        toml::to_string(self)
+            .unwrap_or_else(|e| format!("# could not serialize the configuration: {e}\n"))
     }
 
     /// The configuration as TOML with a comment above every stage table.
@@ -93,7 +134,9 @@ impl Config {
              # Units: lengths in model units, angles in degrees where the name ends in _deg,\n\
              # pixels where it ends in _px, seconds where it ends in _s.\n\n",
         );
-        let Ok(table) = toml::Table::try_from(self) else { return self.to_toml() };
+        let Ok(table) = toml::Table::try_from(self) else {
+            return self.to_toml();
+        };
         for (name, doc) in TABLE_DOCS {
             let Some(sub) = table.get(name) else { continue };
             let mut one = toml::Table::new();
@@ -108,18 +151,30 @@ impl Config {
 
 /// `segment.k` follows the route unless the user gave it.
 fn apply_route_defaults(value: &mut toml::Table) {
-    let flyby = value.get("sim").and_then(|s| s.get("route")).and_then(|r| r.as_str()) == Some("flyby");
-    let segment = value.entry("segment").or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let flyby = value
+        .get("sim")
+        .and_then(|s| s.get("route"))
+        .and_then(|r| r.as_str())
+        == Some("flyby");
+    let segment = value
+        .entry("segment")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
     if let Some(t) = segment.as_table_mut() {
-        t.entry("k").or_insert(toml::Value::Integer(if flyby { 10 } else { 22 }));
+        t.entry("k")
+            .or_insert(toml::Value::Integer(if flyby { 10 } else { 22 }));
     }
 }
 
 /// Applies one `stage.key=value` (keys may nest: `sim.satellite.panel_width`). The key must
 /// exist in the defaults; the value is read as a TOML literal, or as a string when it is not one.
 fn apply_set(value: &mut toml::Table, defaults: &toml::Table, set: &str) -> Result<(), Error> {
-    let bad = |reason: String| Error::Set { set: set.to_string(), reason };
-    let (key, raw) = set.split_once('=').ok_or_else(|| bad("expected stage.key=value".into()))?;
+    let bad = |reason: String| Error::Set {
+        set: set.to_string(),
+        reason,
+    };
+    let (key, raw) = set
+        .split_once('=')
+        .ok_or_else(|| bad("expected stage.key=value".into()))?;
     let path: Vec<&str> = key.trim().split('.').collect();
     if path.len() < 2 || path.iter().any(|p| p.is_empty()) {
         return Err(bad("the key must be stage.key, e.g. sim.noise_px".into()));
@@ -148,8 +203,12 @@ fn apply_set(value: &mut toml::Table, defaults: &toml::Table, set: &str) -> Resu
         .unwrap_or_else(|| toml::Value::String(raw.to_string()));
     let mut table = value;
     for part in &path[..path.len() - 1] {
-        let entry = table.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        table = entry.as_table_mut().ok_or_else(|| bad(format!("`{part}` is not a table")))?;
+        let entry = table
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry
+            .as_table_mut()
+            .ok_or_else(|| bad(format!("`{part}` is not a table")))?;
     }
     table.insert(path[path.len() - 1].to_string(), parsed);
     Ok(())
@@ -170,14 +229,25 @@ mod tests {
 
     #[test]
     fn set_overrides_one_field_and_rejects_unknown_keys() {
-        let c = Config::resolve(None, "test", &["sim.noise_px=1.5".into(), "sim.route=flyby".into()]).unwrap();
+        let c = Config::resolve(
+            None,
+            "test",
+            &["sim.noise_px=1.5".into(), "sim.route=flyby".into()],
+        )
+        .unwrap();
         assert_eq!(c.sim.noise_px, 1.5);
         assert_eq!(c.sim.route, asfm_sim::Route::Flyby);
-        let e = Config::resolve(None, "test", &["sim.nosie_px=1".into()]).unwrap_err().to_string();
+        let e = Config::resolve(None, "test", &["sim.nosie_px=1".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sim.nosie_px") && e.contains("noise_px"), "{e}");
-        let e = Config::resolve(None, "test", &["sim.frames=0".into()]).unwrap_err().to_string();
+        let e = Config::resolve(None, "test", &["sim.frames=0".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("frames"), "{e}");
-        let e = Config::resolve(None, "test", &["noequals".into()]).unwrap_err().to_string();
+        let e = Config::resolve(None, "test", &["noequals".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("stage.key=value"), "{e}");
     }
 }

@@ -1,20 +1,25 @@
 //! Calls each stage crate's `run` with the artifacts of the store.
 
+use crate::Error;
 use crate::config::Config;
 use crate::runner::Store;
 use crate::stage::StageName;
-use crate::Error;
 use asfm_io::{Digest, Provenance};
 use asfm_types::*;
 use std::collections::BTreeMap;
 
 fn stage_err(stage: StageName, e: impl std::fmt::Display) -> Error {
-    Error::Stage { stage: stage.as_str().to_string(), reason: e.to_string() }
+    Error::Stage {
+        stage: stage.as_str().to_string(),
+        reason: e.to_string(),
+    }
 }
 
 macro_rules! need {
     ($store:expr, $ty:ty, $name:literal) => {
-        $store.peek::<$ty>($name).ok_or(Error::Internal(concat!($name, " was not loaded")))?
+        $store
+            .peek::<$ty>($name)
+            .ok_or(Error::Internal(concat!($name, " was not loaded")))?
     };
 }
 
@@ -30,25 +35,49 @@ pub(crate) fn produce(
     let err = |e: &dyn std::fmt::Display| stage_err(stage, e);
     match stage {
         StageName::Sim => {
-            let out = asfm_sim::run(&asfm_sim::Input::default(), &config.sim, progress).map_err(|e| err(&e))?;
+            let out = asfm_sim::run(&asfm_sim::Input::default(), &config.sim, progress)
+                .map_err(|e| err(&e))?;
             let a = store.put("observations", out.observations, provenance)?;
             let b = store.put("truth", out.truth, provenance)?;
             Ok(vec![("observations", a), ("truth", b)])
         }
-        StageName::Import => Err(Error::Usage("import runs through `asfm import`, not inside a run".into())),
+        StageName::Import => Err(Error::Usage(
+            "import runs through `asfm import`, not inside a run".into(),
+        )),
         StageName::Rayspace => {
             store.load::<Observations>("observations")?;
             let observations = need!(store, Observations, "observations");
-            let out = asfm_rayspace::run(&asfm_rayspace::Input { observations }, &config.rayspace, progress).map_err(|e| err(&e))?;
+            let out = asfm_rayspace::run(
+                &asfm_rayspace::Input { observations },
+                &config.rayspace,
+                progress,
+            )
+            .map_err(|e| err(&e))?;
             Ok(vec![("rayspace", store.put("rayspace", out, provenance)?)])
         }
         StageName::Segment => {
             store.load::<Observations>("observations")?;
-            let has_rays = store.get::<Observations>("observations")?.has_cameras() && store.load_opt::<RaySpace>("rayspace")?;
+            let has_rays = store.get::<Observations>("observations")?.has_cameras()
+                && store.load_opt::<RaySpace>("rayspace")?;
             let observations = need!(store, Observations, "observations");
-            let rayspace = if has_rays { store.peek::<RaySpace>("rayspace") } else { None };
-            let out = asfm_segment::run(&asfm_segment::Input { observations, rayspace }, &config.segment, progress).map_err(|e| err(&e))?;
-            Ok(vec![("segmentation", store.put("segmentation", out, provenance)?)])
+            let rayspace = if has_rays {
+                store.peek::<RaySpace>("rayspace")
+            } else {
+                None
+            };
+            let out = asfm_segment::run(
+                &asfm_segment::Input {
+                    observations,
+                    rayspace,
+                },
+                &config.segment,
+                progress,
+            )
+            .map_err(|e| err(&e))?;
+            Ok(vec![(
+                "segmentation",
+                store.put("segmentation", out, provenance)?,
+            )])
         }
         StageName::Rigid => {
             store.load::<Observations>("observations")?;
@@ -95,7 +124,8 @@ pub(crate) fn produce(
                 merged: need!(store, Merged, "merged"),
                 chain: need!(store, KinematicChain, "chain"),
             };
-            let out = asfm_articulate::run(&input, &config.articulate, progress).map_err(|e| err(&e))?;
+            let out =
+                asfm_articulate::run(&input, &config.articulate, progress).map_err(|e| err(&e))?;
             Ok(vec![("model", store.put("model", out, provenance)?)])
         }
         StageName::Factor => {
@@ -105,7 +135,8 @@ pub(crate) fn produce(
                 observations: need!(store, Observations, "observations"),
                 segmentation: need!(store, Segmentation, "segmentation"),
             };
-            let out = asfm_factor::stage::run(&input, &config.factor, progress).map_err(|e| err(&e))?;
+            let out =
+                asfm_factor::stage::run(&input, &config.factor, progress).map_err(|e| err(&e))?;
             Ok(vec![("factor", store.put("factor", out, provenance)?)])
         }
         StageName::Evaluate => {
@@ -131,7 +162,10 @@ pub(crate) fn produce(
                 timings_s,
             };
             let out = asfm_metrics::run(&input, &config.evaluate, progress).map_err(|e| err(&e))?;
-            Ok(vec![("evaluation", store.put("evaluation", out, provenance)?)])
+            Ok(vec![(
+                "evaluation",
+                store.put("evaluation", out, provenance)?,
+            )])
         }
     }
 }

@@ -40,7 +40,9 @@ pub use config::Config;
 pub use figures::evaluation_json;
 pub use import::import;
 pub use manifest::{Manifest, StageRecord, StageStatus};
-pub use runner::{Reporter, RunOptions, RunReport, Silent, StageOutcome, artifact_path, cache_key, run};
+pub use runner::{
+    Reporter, RunOptions, RunReport, Silent, StageOutcome, artifact_path, cache_key, run,
+};
 pub use stage::{ArtifactName, StageName};
 
 /// Errors of the pipeline. Each names the file, stage or parameter involved.

@@ -58,7 +58,10 @@ impl Manifest {
                 reason: format!("{e}; delete it to recompute every stage"),
             }),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Self::default()),
-            Err(e) => Err(crate::Error::Io { path: path.to_path_buf(), source: e }),
+            Err(e) => Err(crate::Error::Io {
+                path: path.to_path_buf(),
+                source: e,
+            }),
         }
     }
 

@@ -119,7 +119,10 @@ impl Store {
     }
 
     /// Loads an artifact if it exists; returns whether it does.
-    pub(crate) fn load_opt<A: Artifact + 'static>(&mut self, name: &'static str) -> Result<bool, Error> {
+    pub(crate) fn load_opt<A: Artifact + 'static>(
+        &mut self,
+        name: &'static str,
+    ) -> Result<bool, Error> {
         if self.has(name) {
             self.load::<A>(name)?;
             Ok(true)
@@ -136,11 +139,17 @@ impl Store {
     /// Loads and borrows an artifact.
     pub(crate) fn get<A: Artifact + 'static>(&mut self, name: &'static str) -> Result<&A, Error> {
         self.load::<A>(name)?;
-        self.peek::<A>(name).ok_or(Error::Internal("artifact stored under the wrong type"))
+        self.peek::<A>(name)
+            .ok_or(Error::Internal("artifact stored under the wrong type"))
     }
 
     /// Writes an artifact and keeps it in memory.
-    pub(crate) fn put<A: Artifact + 'static>(&mut self, name: &'static str, value: A, provenance: &Provenance) -> Result<Digest, Error> {
+    pub(crate) fn put<A: Artifact + 'static>(
+        &mut self,
+        name: &'static str,
+        value: A,
+        provenance: &Provenance,
+    ) -> Result<Digest, Error> {
         let header = asfm_io::write_artifact(&self.path(name), &value, provenance)?;
         self.digests.insert(name, header.payload_digest);
         self.loaded.insert(name, Box::new(value));
@@ -150,7 +159,13 @@ impl Store {
 
 /// The cache key of a stage: blake3 over its name, version, canonical params and the payload
 /// digests of its inputs (in a fixed order), and the oracle flag.
-pub fn cache_key(stage: StageName, version: u32, params_json: &[u8], inputs: &[(String, Digest)], oracle: bool) -> Digest {
+pub fn cache_key(
+    stage: StageName,
+    version: u32,
+    params_json: &[u8],
+    inputs: &[(String, Digest)],
+    oracle: bool,
+) -> Digest {
     let mut h = blake3::Hasher::new();
     h.update(b"asfm-cache-key-v1\0");
     h.update(stage.as_str().as_bytes());
@@ -168,9 +183,16 @@ pub fn cache_key(stage: StageName, version: u32, params_json: &[u8], inputs: &[(
 }
 
 /// Runs the pipeline in `options.out` with `config`.
-pub fn run(config: &Config, options: &RunOptions, reporter: &dyn Reporter) -> Result<RunReport, Error> {
+pub fn run(
+    config: &Config,
+    options: &RunOptions,
+    reporter: &dyn Reporter,
+) -> Result<RunReport, Error> {
     let dir = options.out.clone();
-    std::fs::create_dir_all(&dir).map_err(|source| Error::Io { path: dir.clone(), source })?;
+    std::fs::create_dir_all(&dir).map_err(|source| Error::Io {
+        path: dir.clone(),
+        source,
+    })?;
     let manifest_path = dir.join("manifest.json");
     let mut manifest = Manifest::load(&manifest_path)?;
     manifest.asfm_version = env!("CARGO_PKG_VERSION").to_string();
@@ -178,22 +200,42 @@ pub fn run(config: &Config, options: &RunOptions, reporter: &dyn Reporter) -> Re
     if manifest.origin.is_empty() {
         manifest.origin = "sim".into();
     }
-    asfm_io::atomic_write(&dir.join("config.toml"), config.to_commented_toml().as_bytes())?;
+    asfm_io::atomic_write(
+        &dir.join("config.toml"),
+        config.to_commented_toml().as_bytes(),
+    )?;
     for o in &options.oracles {
         if !o.has_oracle() {
-            return Err(Error::Usage(format!("stage `{o}` has no oracle; oracles exist for rayspace, segment, rigid, merge, chain, articulate")));
+            return Err(Error::Usage(format!(
+                "stage `{o}` has no oracle; oracles exist for rayspace, segment, rigid, merge, chain, articulate"
+            )));
         }
     }
 
-    let mut store = Store { dir: dir.clone(), loaded: BTreeMap::new(), digests: BTreeMap::new() };
-    let mut report = RunReport { run_dir: dir.clone(), outcomes: vec![], skipped: vec![], evaluation: None, sim_summary: None };
+    let mut store = Store {
+        dir: dir.clone(),
+        loaded: BTreeMap::new(),
+        digests: BTreeMap::new(),
+    };
+    let mut report = RunReport {
+        run_dir: dir.clone(),
+        outcomes: vec![],
+        skipped: vec![],
+        evaluation: None,
+        sim_summary: None,
+    };
 
     // Stage 0: the observations.
-    let source = if imported { StageName::Import } else { StageName::Sim };
-    if let Some(only) = options.only {
-        if only == StageName::Sim && imported {
-            return Err(Error::Usage(format!("{}: this run folder was made by `asfm import`; its observations are never replaced by a simulation", dir.display())));
-        }
+    let source = if imported {
+        StageName::Import
+    } else {
+        StageName::Sim
+    };
+    if options.only == Some(StageName::Sim) && imported {
+        return Err(Error::Usage(format!(
+            "{}: this run folder was made by `asfm import`; its observations are never replaced by a simulation",
+            dir.display()
+        )));
     }
     let mut forced = options.force;
     let plan = |s: StageName| options.only.is_none_or(|o| o == s);
@@ -201,35 +243,71 @@ pub fn run(config: &Config, options: &RunOptions, reporter: &dyn Reporter) -> Re
         if options.from == Some(StageName::Sim) {
             forced = true;
         }
-        let outcome = run_stage(StageName::Sim, config, options, &mut store, &mut manifest, forced || options.only.is_some(), reporter)?;
+        let outcome = run_stage(
+            StageName::Sim,
+            config,
+            options,
+            &mut store,
+            &mut manifest,
+            forced || options.only.is_some(),
+            reporter,
+        )?;
         report.outcomes.push(outcome);
     } else if source == StageName::Import {
         let rec = manifest.stages.get("import").cloned();
-        report.outcomes.push(StageOutcome { stage: StageName::Import, status: StageStatus::Imported, time_s: rec.map_or(0.0, |r| r.time_s) });
+        report.outcomes.push(StageOutcome {
+            stage: StageName::Import,
+            status: StageStatus::Imported,
+            time_s: rec.map_or(0.0, |r| r.time_s),
+        });
     }
     if !store.has("observations") {
-        return Err(Error::MissingArtifact { path: store.path("observations"), hint: "run `asfm run` (simulate) or `asfm import` first".into() });
+        return Err(Error::MissingArtifact {
+            path: store.path("observations"),
+            hint: "run `asfm run` (simulate) or `asfm import` first".into(),
+        });
     }
     let has_cameras = store.get::<Observations>("observations")?.has_cameras();
     if source == StageName::Sim {
-        let (obs, truth) = (store.get::<Observations>("observations")?.clone(), store.get::<asfm_types::GroundTruth>("truth")?.clone());
-        report.sim_summary = Some(asfm_sim::summary(&obs, &truth).to_string().lines().map(String::from).collect());
+        let (obs, truth) = (
+            store.get::<Observations>("observations")?.clone(),
+            store.get::<asfm_types::GroundTruth>("truth")?.clone(),
+        );
+        report.sim_summary = Some(
+            asfm_sim::summary(&obs, &truth)
+                .to_string()
+                .lines()
+                .map(String::from)
+                .collect(),
+        );
     }
     let until_source = matches!(options.until, Some(StageName::Sim | StageName::Import));
 
-    let stages: &[StageName] = if has_cameras { &StageName::WITH_CAMERAS } else { &StageName::WITHOUT_CAMERAS };
+    let stages: &[StageName] = if has_cameras {
+        &StageName::WITH_CAMERAS
+    } else {
+        &StageName::WITHOUT_CAMERAS
+    };
     if !has_cameras {
         for s in StageName::WITH_CAMERAS.iter().filter(|s| s.needs_cameras()) {
-            report.skipped.push((*s, "the observations carry no camera poses (affine tracks)".into()));
+            report.skipped.push((
+                *s,
+                "the observations carry no camera poses (affine tracks)".into(),
+            ));
         }
     }
-    if let Some(only) = options.only {
-        if !stages.contains(&only) && only != StageName::Sim {
-            return Err(Error::Usage(format!(
-                "stage `{only}` does not run on these observations ({})",
-                if has_cameras { "they have cameras" } else { "they have no cameras" }
-            )));
-        }
+    if let Some(only) = options.only
+        && !stages.contains(&only)
+        && only != StageName::Sim
+    {
+        return Err(Error::Usage(format!(
+            "stage `{only}` does not run on these observations ({})",
+            if has_cameras {
+                "they have cameras"
+            } else {
+                "they have no cameras"
+            }
+        )));
     }
     let mut stop = until_source;
     for &stage in stages {
@@ -242,7 +320,15 @@ pub fn run(config: &Config, options: &RunOptions, reporter: &dyn Reporter) -> Re
         if !plan(stage) {
             continue;
         }
-        let outcome = run_stage(stage, config, options, &mut store, &mut manifest, forced || options.only.is_some(), reporter)?;
+        let outcome = run_stage(
+            stage,
+            config,
+            options,
+            &mut store,
+            &mut manifest,
+            forced || options.only.is_some(),
+            reporter,
+        )?;
         if stage == StageName::Evaluate {
             report.evaluation = Some(store.get::<Evaluation>("evaluation")?.clone());
         }
@@ -292,7 +378,17 @@ fn stage_version(stage: StageName) -> u32 {
 }
 
 /// The artifacts evaluate scores: everything of the run that exists.
-const EVALUATED: [&str; 9] = ["observations", "truth", "rayspace", "segmentation", "rigid", "merged", "chain", "model", "factor"];
+const EVALUATED: [&str; 9] = [
+    "observations",
+    "truth",
+    "rayspace",
+    "segmentation",
+    "rigid",
+    "merged",
+    "chain",
+    "model",
+    "factor",
+];
 
 fn run_stage(
     stage: StageName,
@@ -304,7 +400,8 @@ fn run_stage(
     reporter: &dyn Reporter,
 ) -> Result<StageOutcome, Error> {
     let oracle = options.oracles.contains(&stage);
-    let has_cameras = stage == StageName::Sim || store.get::<Observations>("observations")?.has_cameras();
+    let has_cameras =
+        stage == StageName::Sim || store.get::<Observations>("observations")?.has_cameras();
     let input_names: Vec<&'static str> = if stage == StageName::Evaluate {
         EVALUATED.iter().copied().filter(|n| store.has(n)).collect()
     } else if oracle {
@@ -317,7 +414,9 @@ fn run_stage(
         if !store.has(name) {
             return Err(Error::MissingArtifact {
                 path: store.path(name),
-                hint: format!("stage `{stage}` needs it; run the stages before it (`asfm run --until {stage}`)"),
+                hint: format!(
+                    "stage `{stage}` needs it; run the stages before it (`asfm run --until {stage}`)"
+                ),
             });
         }
         inputs.push((name.to_string(), store.digest(name)?));
@@ -327,19 +426,35 @@ fn run_stage(
     let key = digest_hex(&cache_key(stage, version, &params, &inputs, oracle));
     let outputs_intact = |store: &mut Store, rec: &StageRecord| -> bool {
         stage.outputs().iter().all(|o| match rec.outputs.get(*o) {
-            Some(d) => store.has(o) && store.digest(o).map(|x| digest_hex(&x) == *d).unwrap_or(false),
+            Some(d) => {
+                store.has(o)
+                    && store
+                        .digest(o)
+                        .map(|x| digest_hex(&x) == *d)
+                        .unwrap_or(false)
+            }
             None => !store.has(o),
         })
     };
-    if !forced {
-        if let Some(rec) = manifest.stages.get(stage.as_str()).cloned() {
-            if rec.key == key && outputs_intact(store, &rec) {
-                let outcome = StageOutcome { stage, status: StageStatus::Cached, time_s: rec.time_s };
-                manifest.stages.insert(stage.as_str().into(), StageRecord { status: StageStatus::Cached, ..rec });
-                reporter.finished(&outcome);
-                return Ok(outcome);
-            }
-        }
+    if !forced
+        && let Some(rec) = manifest.stages.get(stage.as_str()).cloned()
+        && rec.key == key
+        && outputs_intact(store, &rec)
+    {
+        let outcome = StageOutcome {
+            stage,
+            status: StageStatus::Cached,
+            time_s: rec.time_s,
+        };
+        manifest.stages.insert(
+            stage.as_str().into(),
+            StageRecord {
+                status: StageStatus::Cached,
+                ..rec
+            },
+        );
+        reporter.finished(&outcome);
+        return Ok(outcome);
     }
     let provenance = Provenance {
         stage: stage.as_str().to_string(),
@@ -352,10 +467,21 @@ fn run_stage(
     let outputs = if oracle {
         oracle::produce(stage, store, &provenance)?
     } else {
-        crate::dispatch::produce(stage, config, store, &provenance, progress, &timings(manifest))?
+        crate::dispatch::produce(
+            stage,
+            config,
+            store,
+            &provenance,
+            progress,
+            &timings(manifest),
+        )?
     };
     let time_s = start.elapsed().as_secs_f64();
-    let status = if oracle { StageStatus::Oracle } else { StageStatus::Ran };
+    let status = if oracle {
+        StageStatus::Oracle
+    } else {
+        StageStatus::Ran
+    };
     figures::after_stage(stage, config, store)?;
     manifest.stages.insert(
         stage.as_str().into(),
@@ -363,19 +489,34 @@ fn run_stage(
             key,
             stage_version: version,
             params_digest: digest_hex(&provenance.params_digest),
-            inputs: inputs.iter().map(|(n, d)| (n.clone(), digest_hex(d))).collect(),
-            outputs: outputs.iter().map(|(n, d)| (n.to_string(), digest_hex(d))).collect(),
+            inputs: inputs
+                .iter()
+                .map(|(n, d)| (n.clone(), digest_hex(d)))
+                .collect(),
+            outputs: outputs
+                .iter()
+                .map(|(n, d)| (n.to_string(), digest_hex(d)))
+                .collect(),
             status,
             time_s,
         },
     );
-    let outcome = StageOutcome { stage, status, time_s };
+    let outcome = StageOutcome {
+        stage,
+        status,
+        time_s,
+    };
     reporter.finished(&outcome);
     Ok(outcome)
 }
 
 fn timings(manifest: &Manifest) -> BTreeMap<String, f64> {
-    manifest.stages.iter().filter(|(n, _)| n.as_str() != "evaluate").map(|(n, r)| (n.clone(), r.time_s)).collect()
+    manifest
+        .stages
+        .iter()
+        .filter(|(n, _)| n.as_str() != "evaluate")
+        .map(|(n, r)| (n.clone(), r.time_s))
+        .collect()
 }
 
 /// The path of an artifact in a run folder.

@@ -60,7 +60,8 @@ impl StageName {
     ];
 
     /// The stages of a run on affine tracks (no cameras), in order.
-    pub const WITHOUT_CAMERAS: [StageName; 3] = [StageName::Segment, StageName::Factor, StageName::Evaluate];
+    pub const WITHOUT_CAMERAS: [StageName; 3] =
+        [StageName::Segment, StageName::Factor, StageName::Evaluate];
 
     /// The name used on the command line, in the manifest and in `--set` keys.
     pub fn as_str(self) -> &'static str {
@@ -110,14 +111,26 @@ impl StageName {
 
     /// Whether the stage needs known cameras.
     pub fn needs_cameras(self) -> bool {
-        matches!(self, StageName::Rayspace | StageName::Rigid | StageName::Merge | StageName::Chain | StageName::Articulate)
+        matches!(
+            self,
+            StageName::Rayspace
+                | StageName::Rigid
+                | StageName::Merge
+                | StageName::Chain
+                | StageName::Articulate
+        )
     }
 
     /// Whether `--oracle` can replace this stage's output by one derived from the truth.
     pub fn has_oracle(self) -> bool {
         matches!(
             self,
-            StageName::Rayspace | StageName::Segment | StageName::Rigid | StageName::Merge | StageName::Chain | StageName::Articulate
+            StageName::Rayspace
+                | StageName::Segment
+                | StageName::Rigid
+                | StageName::Merge
+                | StageName::Chain
+                | StageName::Articulate
         )
     }
 }
@@ -131,9 +144,12 @@ impl fmt::Display for StageName {
 impl FromStr for StageName {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        StageName::ALL.into_iter().find(|n| n.as_str() == s).ok_or_else(|| {
-            let names: Vec<_> = StageName::ALL.iter().map(|n| n.as_str()).collect();
-            format!("unknown stage `{s}`; the stages are {}", names.join(", "))
-        })
+        StageName::ALL
+            .into_iter()
+            .find(|n| n.as_str() == s)
+            .ok_or_else(|| {
+                let names: Vec<_> = StageName::ALL.iter().map(|n| n.as_str()).collect();
+                format!("unknown stage `{s}`; the stages are {}", names.join(", "))
+            })
     }
 }

@@ -17,22 +17,43 @@ fn dependencies(manifest: &str) -> Vec<String> {
 #[test]
 fn stage_crates_never_depend_on_io_pipeline_or_cli() {
     let crates = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let stages = ["sim", "factor", "rayspace", "segment", "rigid", "merge", "chain", "articulate", "metrics", "plot"];
+    let stages = [
+        "sim",
+        "factor",
+        "rayspace",
+        "segment",
+        "rigid",
+        "merge",
+        "chain",
+        "articulate",
+        "metrics",
+        "plot",
+    ];
     let forbidden = ["asfm-io", "asfm-pipeline", "asfm"];
     let mut checked = 0;
     for stage in stages {
         let path = crates.join(stage).join("Cargo.toml");
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         for dep in dependencies(&text) {
-            assert!(!forbidden.contains(&dep.as_str()), "crates/{stage} depends on {dep}: stage crates must stay pure (docs/ARCHITECTURE.md)");
+            assert!(
+                !forbidden.contains(&dep.as_str()),
+                "crates/{stage} depends on {dep}: stage crates must stay pure (docs/ARCHITECTURE.md)"
+            );
         }
         checked += 1;
     }
     assert_eq!(checked, stages.len());
     for (krate, allowed) in [("types", &[][..]), ("io", &["asfm-types"][..])] {
         let text = std::fs::read_to_string(crates.join(krate).join("Cargo.toml")).unwrap();
-        for dep in dependencies(&text).into_iter().filter(|d| d.starts_with("asfm")) {
-            assert!(allowed.contains(&dep.as_str()), "crates/{krate} depends on {dep}, which is above it");
+        for dep in dependencies(&text)
+            .into_iter()
+            .filter(|d| d.starts_with("asfm"))
+        {
+            assert!(
+                allowed.contains(&dep.as_str()),
+                "crates/{krate} depends on {dep}, which is above it"
+            );
         }
     }
 }

@@ -143,7 +143,7 @@ fn ortho_problem(
         let cam = &data.cams[s.frame];
         let rel = cam.cam_from_w * (centers[s.frame] - cam.center_in_w);
         let z = rel.z;
-        if !(z > 0.0) {
+        if z.is_nan() || z <= 0.0 {
             continue;
         }
         let x_axis = cam.cam_from_w.row(0).transpose();
@@ -221,10 +221,7 @@ pub(crate) fn initialize_moving(
             centers[f] - rotations[f] * xbar
         })
         .collect();
-    let rotations = rotations
-        .iter()
-        .map(|r| UnitQuaternion::from_matrix(r))
-        .collect();
+    let rotations = rotations.iter().map(UnitQuaternion::from_matrix).collect();
     Ok((
         BodyParam {
             rotations,

@@ -47,8 +47,9 @@
 //!   used sightings (estimated robustly as 1.0645 × the median, the Rayleigh ratio) is rejected (per sighting, not per point: gross outliers hit single
 //!   sightings, and one bad sighting should not cost a point its good ones); a **point** whose
 //!   mean distance to the other points exceeds the mean of that quantity by γr standard
-//!   deviations, or that keeps fewer than two sightings, is rejected. Rejections are final and
-//!   kept in the artifact (`inlier = false`, [`RigidBody::rejected_sightings`]).
+//!   deviations, or that keeps fewer than two sightings, is rejected. Sightings are judged anew
+//!   every round (a good one rejected while the fit was poor comes back); point rejections are
+//!   final. Both are kept in the artifact (`inlier = false`, [`RigidBody::rejected_sightings`]).
 //! - **Solver**: Levenberg-Marquardt ([`solver::LevenbergMarquardt`]) as an argmin `Solver`
 //!   driven by argmin's `Executor` (iteration limit per round, convergence, an observer whose
 //!   record is forwarded to [`Progress`]). The damped normal equations eliminate the 3 × 3
@@ -401,14 +402,15 @@ fn body_data(
     let mut point_start = vec![0];
     for (lp, &p) in pts.iter().enumerate() {
         for &f in &frames {
-            if let Some(uv) = tracks.get(f, p) {
-                if uv[0].is_finite() && uv[1].is_finite() {
-                    sightings.push(Sighting {
-                        frame: local_frame[f],
-                        point: lp,
-                        uv,
-                    });
-                }
+            if let Some(uv) = tracks.get(f, p)
+                && uv[0].is_finite()
+                && uv[1].is_finite()
+            {
+                sightings.push(Sighting {
+                    frame: local_frame[f],
+                    point: lp,
+                    uv,
+                });
             }
         }
         point_start.push(sightings.len());
@@ -472,14 +474,16 @@ fn reject(
     } else {
         plain
     };
+    // Every sighting of a used point is judged anew, so a good sighting rejected while the fit
+    // was still poor comes back once the fit improves (ours; the seed does not say).
     let mut newly = 0;
-    for &k in &used {
-        let out = match errors[k] {
-            Some(e) => e > params.gamma_f * mean,
-            None => true,
-        };
-        if out {
-            pb.sighting_active[k] = false;
+    for (k, s) in data.sightings.iter().enumerate() {
+        if !pb.point_active[s.point] || !pb.sighting_usable[k] {
+            continue;
+        }
+        let keep = matches!(errors[k], Some(e) if e <= params.gamma_f * mean);
+        if keep != pb.sighting_active[k] {
+            pb.sighting_active[k] = keep;
             newly += 1;
         }
     }
@@ -673,6 +677,7 @@ pub fn fit_body(
     data.min_depth = 0.05 * median_depth(&data, &param);
     let mut pb = BodyProblem {
         data: &data,
+        sighting_usable: sighting_active.clone(),
         sighting_active,
         point_active,
         lambda: params.smoothness_weight_init,
@@ -681,6 +686,7 @@ pub fn fit_body(
     for (k, e) in pb.sighting_errors(&param).iter().enumerate() {
         if e.is_none() {
             pb.sighting_active[k] = false;
+            pb.sighting_usable[k] = false;
         }
     }
     if pb.point_active.iter().all(|a| !a) {
@@ -776,11 +782,11 @@ fn finish_body(
                 let sg = &data.sightings[k];
                 rejected_sightings.push((data.frames[sg.frame], data.points[pt]));
             }
-            if use_all || pb.sighting_active[k] {
-                if let Some(e) = errors[k] {
-                    s += e * e;
-                    n += 1;
-                }
+            if (use_all || pb.sighting_active[k])
+                && let Some(e) = errors[k]
+            {
+                s += e * e;
+                n += 1;
             }
         }
         point_rms_px[pt] = if n > 0 {

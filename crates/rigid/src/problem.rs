@@ -57,7 +57,7 @@ impl FrameCam {
         min_depth: f64,
     ) -> Option<([f64; 2], M23)> {
         let y = self.cam_from_w * (p_in_w - self.center_in_w);
-        if !(y.z > min_depth) {
+        if y.z.is_nan() || y.z <= min_depth {
             return None;
         }
         let iz = 1.0 / y.z;
@@ -140,6 +140,8 @@ pub struct BodyProblem<'a> {
     pub(crate) data: &'a BodyData,
     /// Per sighting (aligned with `data.sightings`): used in the cost.
     pub(crate) sighting_active: Vec<bool>,
+    /// Per sighting: may be used at all (false when behind its camera at the start).
+    pub(crate) sighting_usable: Vec<bool>,
     /// Per point: used (inlier); an inactive point is frozen and takes no part.
     pub(crate) point_active: Vec<bool>,
     /// λrb (ignored for a body fixed in w).

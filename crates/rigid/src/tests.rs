@@ -33,6 +33,7 @@ fn problem(data: &BodyData, lambda: f64) -> BodyProblem<'_> {
     BodyProblem {
         data,
         sighting_active: vec![true; data.sightings.len()],
+        sighting_usable: vec![true; data.sightings.len()],
         point_active: vec![true; data.points.len()],
         lambda,
     }
@@ -78,7 +79,7 @@ fn analytic_jacobian_matches_central_differences() {
                 "fixed={fixed}: column {col} of the Jacobian is off by {err} (scale {scale})"
             );
         }
-        assert!(e0.len() > 0 && worst.is_finite());
+        assert!(!e0.is_empty() && worst.is_finite());
         // The residual vector squared is the cost.
         assert!((e0.norm_squared() - pb.cost(&param)).abs() <= 1e-9 * pb.cost(&param));
     }
