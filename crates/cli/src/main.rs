@@ -4,6 +4,7 @@
 //! Exit codes: 0 success, 1 failure (a one-paragraph message, no backtrace), 2 usage.
 
 mod commands;
+mod factor_commands;
 mod io_commands;
 mod progress;
 mod table;
@@ -48,6 +49,10 @@ enum Command {
     Import(io_commands::ImportArgs),
     /// Write a run's results for other tools (csv, npy, ply, urdf, joints-csv, json).
     Export(io_commands::ExportArgs),
+    /// Rank-r factorization of a measurement matrix with missing data (CSV or .npy).
+    Factor(factor_commands::FactorArgs),
+    /// The seed 000 hand experiment: hierarchical factorization and its Table 2.
+    Hand(factor_commands::HandArgs),
     /// Print the configuration.
     Config {
         /// The full default configuration as commented TOML.
@@ -97,6 +102,8 @@ fn main() -> std::process::ExitCode {
         Command::Inspect { file, json, kind } => commands::inspect(&file, json, kind.as_deref()),
         Command::Import(args) => io_commands::import(args),
         Command::Export(args) => io_commands::export(args),
+        Command::Factor(args) => factor_commands::factor(args),
+        Command::Hand(args) => factor_commands::hand(args),
         Command::Config {
             default,
             config,

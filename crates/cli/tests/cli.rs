@@ -134,10 +134,17 @@ fn second_run_is_cached_and_a_set_reruns_only_that_stage_and_later() {
     assert_eq!(status(&out, "segment"), "ran");
     assert_eq!(status(&out, "evaluate"), "ran");
 
-    // `asfm stage` reruns one stage alone.
+    // `asfm stage` reruns one stage alone: the other stages' records stay as they were.
+    let before = manifest(&out);
     ok(&["stage", "segment", "--run", out_s]);
+    let after = manifest(&out);
     assert_eq!(status(&out, "segment"), "ran");
-    assert_eq!(status(&out, "rayspace"), "cached");
+    for stage in ["sim", "rayspace", "evaluate"] {
+        assert_eq!(
+            before["stages"][stage], after["stages"][stage],
+            "`asfm stage segment` touched {stage}"
+        );
+    }
 }
 
 #[test]

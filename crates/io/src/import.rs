@@ -373,3 +373,93 @@ fn read_labels(path: &Path, point_idx: &BTreeMap<u64, usize>) -> Result<GroundTr
         outliers: vec![],
     })
 }
+
+/// A dense measurement matrix, row-major, NaN for missing entries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseMatrix {
+    /// Number of rows.
+    pub rows: usize,
+    /// Number of columns.
+    pub cols: usize,
+    /// `rows × cols` values, row-major; NaN is missing.
+    pub values: Vec<f64>,
+}
+
+/// Reads a measurement matrix for `asfm factor`: `.npy` (2-D float64, NaN = missing) or CSV
+/// (one matrix row per line, no header; an empty field or `NaN` is missing).
+pub fn read_matrix(path: &Path) -> Result<DenseMatrix, ImportError> {
+    let io = |source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if path.extension().is_some_and(|e| e == "npy") {
+        use ndarray_npy::ReadNpyExt;
+        let file = std::fs::File::open(path).map_err(io)?;
+        let a = ndarray::Array2::<f64>::read_npy(std::io::BufReader::new(file)).map_err(|e| {
+            bad(
+                path,
+                0,
+                "array",
+                format!("not a 2-D float64 .npy array: {e}"),
+            )
+        })?;
+        let (rows, cols) = a.dim();
+        return Ok(DenseMatrix {
+            rows,
+            cols,
+            values: a.iter().copied().collect(),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
+    let mut values = vec![];
+    let mut cols = None;
+    let mut rows = 0;
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if *cols.get_or_insert(fields.len()) != fields.len() {
+            return Err(bad(
+                path,
+                i as u64 + 1,
+                "row",
+                format!(
+                    "has {} fields, the first row has {}",
+                    fields.len(),
+                    cols.unwrap_or(0)
+                ),
+            ));
+        }
+        for (j, f) in fields.iter().enumerate() {
+            let v = if f.is_empty() || f.eq_ignore_ascii_case("nan") {
+                f64::NAN
+            } else {
+                let v: f64 = f.parse().map_err(|_| {
+                    bad(
+                        path,
+                        i as u64 + 1,
+                        &format!("{}", j + 1),
+                        format!("`{f}` is not a number"),
+                    )
+                })?;
+                if !v.is_finite() {
+                    return Err(bad(
+                        path,
+                        i as u64 + 1,
+                        &format!("{}", j + 1),
+                        format!("`{f}` is not finite; leave the field empty for missing"),
+                    ));
+                }
+                v
+            };
+            values.push(v);
+        }
+        rows += 1;
+    }
+    Ok(DenseMatrix {
+        rows,
+        cols: cols.unwrap_or(0),
+        values,
+    })
+}

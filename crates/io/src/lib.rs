@@ -51,5 +51,5 @@ pub use container::{
     Digest, Error, FORMAT_VERSION, Header, MAGIC, Provenance, atomic_write, decode, digest_hex,
     encode, parse_header, read_artifact, read_header, write_artifact,
 };
-pub use import::{ImportError, import_csv};
+pub use import::{DenseMatrix, ImportError, import_csv, read_matrix};
 pub use inspect::{InspectReport, inspect};

@@ -167,7 +167,7 @@ pub struct Params {
     /// `per_side` and `all_points`; see [`MergeCost`].
     pub merge_cost: MergeCost,
     /// A union is rejected, whatever its cost, when its fit rejects as outliers more than this
-    /// fraction of either side's points, in [0, 1]. Default 0.1. Why: the rigid cost counts
+    /// fraction of either side's own inliers, in [0, 1]. Default 0.1. Why: the rigid cost counts
     /// inliers only, so a large segment fitted together with a small segment of another part
     /// rejects the small one's points and still looks rigid.
     pub max_rejected_fraction: f64,

@@ -37,19 +37,27 @@ struct TrialResult {
     rejected_fraction: f64,
 }
 
-/// The fraction of `points` that `body` holds as outliers (or does not hold at all).
-fn rejected_fraction(body: &RigidBody, points: &[usize]) -> f64 {
-    if points.is_empty() {
+/// The fraction of a side's own inliers that the union `body` holds as outliers (or drops).
+fn rejected_fraction(body: &RigidBody, side: &Component) -> f64 {
+    let own_inliers: Vec<usize> = side
+        .body
+        .points
+        .iter()
+        .zip(&side.body.inlier)
+        .filter(|(_, inlier)| **inlier)
+        .map(|(p, _)| *p)
+        .collect();
+    if own_inliers.is_empty() {
         return 0.0;
     }
-    let rejected = points
+    let rejected = own_inliers
         .iter()
         .filter(|p| match body.points.binary_search(p) {
             Ok(k) => !body.inlier[k],
             Err(_) => true,
         })
         .count();
-    rejected as f64 / points.len() as f64
+    rejected as f64 / own_inliers.len() as f64
 }
 
 fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
@@ -208,7 +216,7 @@ pub fn merge_with(
                     ),
                 };
                 let rejected_fraction = body.as_ref().map_or(1.0, |u| {
-                    rejected_fraction(u, &ca.points).max(rejected_fraction(u, &cb.points))
+                    rejected_fraction(u, ca).max(rejected_fraction(u, cb))
                 });
                 progress.advance(1);
                 TrialResult {
