@@ -32,6 +32,13 @@ pub trait Fitter: Sync {
     /// The cost the merge test compares: comparable between bodies of different sizes.
     fn normalized_cost(&self, body: &RigidBody) -> f64;
 
+    /// How many sightings point `p` has in the tracks, when the fitter knows the tracks; the
+    /// merge guard then counts rejected sightings rather than rejected points.
+    fn sighting_count(&self, p: PointIdx) -> Option<usize> {
+        let _ = p;
+        None
+    }
+
     /// How well `body` explains the subset `points` of its points: the median over them of
     /// the squared per-point reprojection RMS (`point_rms_px`, pixels²); +∞ when none of them
     /// has a finite RMS.
@@ -107,6 +114,10 @@ pub fn all_points_cost(body: &RigidBody) -> f64 {
 
 #[cfg(feature = "rigid")]
 impl Fitter for RigidFitter<'_> {
+    fn sighting_count(&self, p: PointIdx) -> Option<usize> {
+        (p < self.observations.points()).then(|| self.observations.tracks.track_len(p))
+    }
+
     fn fit(
         &self,
         component: usize,

@@ -37,8 +37,12 @@ struct TrialResult {
     rejected_fraction: f64,
 }
 
-/// The fraction of a side's own inliers that the union `body` holds as outliers (or drops).
-fn rejected_fraction(body: &RigidBody, side: &Component) -> f64 {
+/// The fraction of a side's own inlier evidence that the union `body` throws away: with known
+/// tracks, the side's inlier sightings that the union rejects (a dropped point loses all of
+/// them); otherwise the side's inlier points that the union holds as outliers. The rigid
+/// optimizer rejects single sightings, so counting points alone lets a union that explains a
+/// moving side by discarding its sightings look rigid.
+fn rejected_fraction(body: &RigidBody, side: &Component, fitter: &dyn Fitter) -> f64 {
     let own_inliers: Vec<usize> = side
         .body
         .points
@@ -50,14 +54,33 @@ fn rejected_fraction(body: &RigidBody, side: &Component) -> f64 {
     if own_inliers.is_empty() {
         return 0.0;
     }
-    let rejected = own_inliers
-        .iter()
-        .filter(|p| match body.points.binary_search(p) {
-            Ok(k) => !body.inlier[k],
-            Err(_) => true,
-        })
-        .count();
-    rejected as f64 / own_inliers.len() as f64
+    let rejected_by =
+        |b: &RigidBody, p: usize| b.rejected_sightings.iter().filter(|s| s.1 == p).count();
+    let (mut lost, mut total) = (0usize, 0usize);
+    for &p in &own_inliers {
+        let Some(n) = fitter.sighting_count(p) else {
+            let dropped = match body.points.binary_search(&p) {
+                Ok(k) => !body.inlier[k],
+                Err(_) => true,
+            };
+            lost += dropped as usize;
+            total += 1;
+            continue;
+        };
+        let own_rejected = rejected_by(&side.body, p);
+        let kept_alone = n.saturating_sub(own_rejected);
+        total += kept_alone;
+        let union_lost = match body.points.binary_search(&p) {
+            Ok(k) if body.inlier[k] => rejected_by(body, p).saturating_sub(own_rejected),
+            _ => kept_alone,
+        };
+        lost += union_lost.min(kept_alone);
+    }
+    if total == 0 {
+        0.0
+    } else {
+        lost as f64 / total as f64
+    }
 }
 
 fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
@@ -216,7 +239,7 @@ pub fn merge_with(
                     ),
                 };
                 let rejected_fraction = body.as_ref().map_or(1.0, |u| {
-                    rejected_fraction(u, ca).max(rejected_fraction(u, cb))
+                    rejected_fraction(u, ca, fitter).max(rejected_fraction(u, cb, fitter))
                 });
                 progress.advance(1);
                 TrialResult {
