@@ -99,7 +99,7 @@ fn finish(report: &asfm_pipeline::RunReport, json: bool, quiet: bool) -> Result<
     }
     if let Some(eval) = &report.evaluation {
         println!();
-        print!("{}", table::evaluation(eval));
+        print!("{}", asfm_metrics::table(eval));
     }
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! indicatif progress bars behind the pipeline's `Reporter` and the stages' `Progress`.
 
-use asfm_pipeline::{Reporter, StageName, StageOutcome, StageStatus};
+use asfm_pipeline::{Reporter, StageName, StageOutcome};
 use asfm_types::Progress;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::sync::Mutex;
@@ -67,16 +67,10 @@ impl Reporter for Bars {
     }
     fn finished(&self, outcome: &StageOutcome) {
         self.finish();
-        let status = match outcome.status {
-            StageStatus::Ran => "ran",
-            StageStatus::Cached => "cached",
-            StageStatus::Oracle => "oracle",
-            StageStatus::Imported => "imported",
-        };
         tracing::info!(
             "{:<10} {:<8} {:>8.2} s",
             outcome.stage.as_str(),
-            status,
+            outcome.status.as_str(),
             outcome.time_s
         );
     }

@@ -18,6 +18,18 @@ pub enum StageStatus {
     Imported,
 }
 
+impl StageStatus {
+    /// The lowercase name used in manifests and tables (`ran`, `cached`, ...).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StageStatus::Ran => "ran",
+            StageStatus::Cached => "cached",
+            StageStatus::Oracle => "oracle",
+            StageStatus::Imported => "imported",
+        }
+    }
+}
+
 /// One stage's record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StageRecord {

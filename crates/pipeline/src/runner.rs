@@ -87,7 +87,7 @@ impl Store {
     }
 
     fn path(&self, name: &str) -> PathBuf {
-        self.dir.join(format!("{name}.asfm"))
+        artifact_path(&self.dir, name)
     }
 
     /// Whether the artifact exists (in memory or on disk).
