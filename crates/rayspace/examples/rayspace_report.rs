@@ -1,6 +1,7 @@
 //! Prints the rayspace stage metrics on a simulated scene:
-//! `cargo run -p asfm-rayspace --example rayspace_report -- ROUTE NOISE_PX [GAMMA_S_PX] [LAMBDA] [D_OMEGA] [PRIOR] [NOISE_PX] [TEST]`
-//! with ROUTE `nmc` or `flyby`, PRIOR `static` or `scene`, TEST `epipolar` or `both`.
+//! `cargo run -p asfm-rayspace --example rayspace_report -- ROUTE NOISE_PX [GAMMA_S_PX] [LAMBDA] [D_OMEGA] [PRIOR] [NOISE_PX] [TEST] [MOTION_DEGREE]`
+//! with ROUTE `nmc` or `flyby`, PRIOR `static` or `scene`, TEST `epipolar`, `both` or `motion`
+//! (default), MOTION_DEGREE the degree of the motion test.
 
 use asfm_rayspace::{DepthPrior, Input, Params, run, stage_metrics};
 
@@ -29,8 +30,15 @@ fn main() {
     if let Some(n) = arg(7) {
         params.noise_px = n;
     }
-    if args.get(8).map(String::as_str) == Some("epipolar") {
-        params.stationary_test = asfm_rayspace::StationaryTest::Epipolar;
+    match args.get(8).map(String::as_str) {
+        Some("epipolar") => params.stationary_test = asfm_rayspace::StationaryTest::Epipolar,
+        Some("both") => {
+            params.stationary_test = asfm_rayspace::StationaryTest::EpipolarAndReprojection
+        }
+        _ => {}
+    }
+    if let Some(d) = arg(9) {
+        params.motion_degree = d as usize;
     }
     if args.get(6).map(String::as_str) == Some("scene") {
         params.depth_prior = DepthPrior::SceneDepth;
@@ -119,4 +127,41 @@ fn main() {
         q(&moving, 0.05),
         q(&moving, 0.5)
     );
+    // RAYSPACE_FALSE=1 lists the moving points flagged stationary: their part, sightings, and
+    // how far the true point moved over its visible frames (units) and in the image (px).
+    if std::env::var("RAYSPACE_FALSE").is_ok() {
+        let obs = &scene.observations;
+        let cams = obs.cameras.as_ref().expect("sim has cameras");
+        for (p, r) in rays.points.iter().enumerate() {
+            let part = scene.truth.point_part[p];
+            if !r.stationary || part == scene.truth.root_part {
+                continue;
+            }
+            let Some(s0) = r.static_position else {
+                continue;
+            };
+            let track = obs.tracks.track(p);
+            let mut travel: f64 = 0.0;
+            let mut image_px: f64 = 0.0;
+            let first = scene.truth.point_in_w(track[0].0, p);
+            for &(f, _) in &track {
+                if let (Some(a), Some(b)) = (first, scene.truth.point_in_w(f, p)) {
+                    travel = travel.max((b - a).norm());
+                    if let (Some(qa), Some(qb)) = (cams[f].project(&a), cams[f].project(&b)) {
+                        image_px = image_px
+                            .max(((qa[0] - qb[0]).powi(2) + (qa[1] - qb[1]).powi(2)).sqrt());
+                    }
+                }
+            }
+            let err = scene
+                .truth
+                .point_in_w(track[0].0, p)
+                .map_or(f64::NAN, |t| (t - s0).norm());
+            println!(
+                "false stationary p{p} {} n {} travel {travel:.3} u, {image_px:.2} px, static err {err:.3}",
+                scene.truth.parts[part].name,
+                track.len()
+            );
+        }
+    }
 }

@@ -73,6 +73,8 @@
 
 pub mod epipolar;
 pub mod metrics;
+pub mod motion;
+pub mod neighbours;
 pub mod smooth;
 pub mod triangulate;
 
@@ -88,7 +90,7 @@ use serde::{Deserialize, Serialize};
 use triangulate::Triangulation;
 
 /// Bump when the output changes for the same input and params.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// The artifacts rayspace reads.
 #[derive(Debug, Clone, Copy)]
@@ -119,8 +121,16 @@ pub enum StationaryTest {
     /// reprojection residuals at the expected noise (see [`Params::noise_px`]). Default: at
     /// σ = 0.5 px the epipolar score of a slowly moving point (≈ 0.3 px per frame) drowns in
     /// the noise, while the residual of one fixed point over the whole track does not.
-    #[default]
     EpipolarAndReprojection,
+    /// Both tests above **and** a likelihood-ratio test against a smooth motion: the point
+    /// is refitted (linearized about its triangulation) as `S(t) = S + Σ_j c_j P_j(t)` with
+    /// Legendre polynomials `P_1 … P_d` over its visible time span (`motion_degree` = d), and
+    /// it is stationary only when the drop in `Σ ‖r‖² / σ²` stays below `χ²_{1−α}(3d)`.
+    /// Default: the omnibus χ² test spreads its power over 2n − 3 directions, while a part's
+    /// point moves along a smooth path that a few coefficients capture, so the same false
+    /// alarm rate detects motions about three times smaller (see docs/method/rayspace.md).
+    #[default]
+    EpipolarReprojectionAndMotion,
 }
 
 /// Parameters of the rayspace stage.
@@ -150,6 +160,20 @@ pub struct Params {
     pub weight_scale_px: f64,
     /// The depth prior of moving points. Default `static_triangulation`.
     pub depth_prior: DepthPrior,
+    /// d: the degree of the polynomial motion the likelihood-ratio test of
+    /// `epipolar_reprojection_and_motion` fits (3d extra unknowns), 1 ..= 8. Default 3.
+    pub motion_degree: usize,
+    /// Whether a point that passes the stationarity test is also checked against its
+    /// neighbours (see [`neighbours`]): it is moving when most of the neighbours that move
+    /// rigidly with it are moving. Default true.
+    pub neighbour_check: bool,
+    /// k: how many nearest image neighbours the neighbour check looks at, ≥ 1. Default 8.
+    pub neighbours: usize,
+    /// τ / σ: a neighbour moves rigidly with the point when the RMS change of their image
+    /// offset is below τ = this × `noise_px` (two fixed points alone give 2σ), > 0. Default 3.
+    pub neighbour_comoving_sigmas: f64,
+    /// The fewest frames a neighbour must share with the point to count, ≥ 2. Default 5.
+    pub neighbour_min_common_frames: usize,
     /// λ: the weight of the depth prior against the links of eq. 2 (whose ω ≤ 1), unitless,
     /// must be positive (it fixes the gauge). Default 10⁻⁴: on the default scenes the
     /// moving-point error grows monotonically with λ from 10⁻⁴ (within 3 % of 10⁻⁷) to 1, so
@@ -161,11 +185,16 @@ impl Default for Params {
     fn default() -> Self {
         Self {
             gamma_s_px: 1.5,
-            stationary_test: StationaryTest::EpipolarAndReprojection,
+            stationary_test: StationaryTest::EpipolarReprojectionAndMotion,
             noise_px: 0.5,
             reprojection_z: 3.09,
             weight_scale_px: 1.0,
             depth_prior: DepthPrior::StaticTriangulation,
+            motion_degree: 2,
+            neighbour_check: true,
+            neighbours: 8,
+            neighbour_comoving_sigmas: 3.0,
+            neighbour_min_common_frames: 5,
             depth_prior_weight: 1e-4,
         }
     }
@@ -189,6 +218,28 @@ impl Params {
         positive("reprojection_z", self.reprojection_z)?;
         positive("weight_scale_px", self.weight_scale_px)?;
         positive("depth_prior_weight", self.depth_prior_weight)?;
+        positive("neighbour_comoving_sigmas", self.neighbour_comoving_sigmas)?;
+        if self.neighbours == 0 {
+            return Err(Error::InvalidParam {
+                field: "neighbours".into(),
+                problem: "must be at least 1".into(),
+            });
+        }
+        if self.neighbour_min_common_frames < 2 {
+            return Err(Error::InvalidParam {
+                field: "neighbour_min_common_frames".into(),
+                problem: format!(
+                    "must be at least 2, is {}",
+                    self.neighbour_min_common_frames
+                ),
+            });
+        }
+        if !(1..=8).contains(&self.motion_degree) {
+            return Err(Error::InvalidParam {
+                field: "motion_degree".into(),
+                problem: format!("must be 1 ..= 8, is {}", self.motion_degree),
+            });
+        }
         Ok(())
     }
 }
@@ -303,6 +354,19 @@ fn score_point(obs: &Observations, cams: &[Camera], p: usize, params: &Params) -
                     StationaryTest::Epipolar => true,
                     StationaryTest::EpipolarAndReprojection => {
                         reprojection_passes(&p_in_w, &frames, &uvs, cams, params)
+                    }
+                    StationaryTest::EpipolarReprojectionAndMotion => {
+                        reprojection_passes(&p_in_w, &frames, &uvs, cams, params)
+                            && motion::no_motion_detected(
+                                &p_in_w,
+                                &frames,
+                                &uvs,
+                                cams,
+                                &obs.times_s,
+                                params.motion_degree,
+                                params.noise_px,
+                                params.reprojection_z,
+                            )
                     }
                 }
         }
@@ -465,7 +529,7 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
     let npts = obs.points();
 
     progress.start("rayspace: epipolar scores and triangulation", npts as u64);
-    let scored: Vec<Option<Scored>> = (0..npts)
+    let mut scored: Vec<Option<Scored>> = (0..npts)
         .into_par_iter()
         .map(|p| {
             let s = score_point(obs, cams, p, params);
@@ -474,6 +538,25 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
         })
         .collect();
     progress.finish();
+
+    if params.neighbour_check {
+        let stationary: Vec<bool> = scored
+            .iter()
+            .map(|s| s.as_ref().is_some_and(|s| s.stationary))
+            .collect();
+        let moves = neighbours::moves_with_neighbours(
+            &obs.tracks,
+            &stationary,
+            params.neighbours,
+            params.neighbour_min_common_frames,
+            params.neighbour_comoving_sigmas * params.noise_px,
+        );
+        for (s, moves) in scored.iter_mut().zip(moves) {
+            if let Some(s) = s.as_mut().filter(|_| moves) {
+                s.stationary = false;
+            }
+        }
+    }
 
     let scene_depth = scene_depths(obs.frames(), &scored);
 

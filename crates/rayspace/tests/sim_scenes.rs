@@ -88,7 +88,7 @@ fn nmc_default_noise_main_body_within_a_hundredth() {
         m.stationary_recall.unwrap(),
     );
     assert!(r >= 0.99, "NMC σ = 0.5: recall {r}");
-    assert!(p >= 0.85, "NMC σ = 0.5: precision {p}");
+    assert!(p >= 0.92, "NMC σ = 0.5: precision {p}");
     // Stationary points: every estimate is the static position.
     for pr in rs.points.iter().filter(|p| p.stationary) {
         let s0 = pr.static_position.unwrap();
@@ -105,7 +105,7 @@ fn flyby_default_noise_recall_and_precision() {
         m.stationary_recall.unwrap(),
     );
     assert!(r >= 0.99, "fly-by σ = 0.5: recall {r}");
-    assert!(p >= 0.6, "fly-by σ = 0.5: precision {p}");
+    assert!(p >= 0.92, "fly-by σ = 0.5: precision {p}");
     assert!(m.static_point_error_median.unwrap() <= 0.01);
 }
 
