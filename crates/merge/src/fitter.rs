@@ -29,6 +29,21 @@ pub trait Fitter: Sync {
         progress: &dyn Progress,
     ) -> Result<RigidBody, String>;
 
+    /// [`Fitter::fit`] started from already fitted bodies (the two sides of a union, or the
+    /// trial's union before its final refit). The default ignores the starts.
+    fn fit_from(
+        &self,
+        component: usize,
+        points: &[PointIdx],
+        fixed_in_world: bool,
+        starts: &[&RigidBody],
+        effort: Effort,
+        progress: &dyn Progress,
+    ) -> Result<RigidBody, String> {
+        let _ = starts;
+        self.fit(component, points, fixed_in_world, effort, progress)
+    }
+
     /// The cost the merge test compares: comparable between bodies of different sizes.
     fn normalized_cost(&self, body: &RigidBody) -> f64;
 
@@ -72,6 +87,18 @@ impl<F: Fitter + ?Sized> Fitter for &F {
         progress: &dyn Progress,
     ) -> Result<RigidBody, String> {
         (**self).fit(component, points, fixed_in_world, effort, progress)
+    }
+
+    fn fit_from(
+        &self,
+        component: usize,
+        points: &[PointIdx],
+        fixed_in_world: bool,
+        starts: &[&RigidBody],
+        effort: Effort,
+        progress: &dyn Progress,
+    ) -> Result<RigidBody, String> {
+        (**self).fit_from(component, points, fixed_in_world, starts, effort, progress)
     }
 
     fn normalized_cost(&self, body: &RigidBody) -> f64 {
@@ -136,6 +163,32 @@ impl Fitter for RigidFitter<'_> {
             component,
             points,
             fixed_in_world,
+            params,
+            progress,
+        )
+        .map_err(|e| e.to_string())
+    }
+
+    fn fit_from(
+        &self,
+        component: usize,
+        points: &[PointIdx],
+        fixed_in_world: bool,
+        starts: &[&RigidBody],
+        effort: Effort,
+        progress: &dyn Progress,
+    ) -> Result<RigidBody, String> {
+        let params = match effort {
+            Effort::Trial => self.trial,
+            Effort::Final => self.full,
+        };
+        asfm_rigid::fit_body_from(
+            self.observations,
+            self.rayspace,
+            component,
+            points,
+            fixed_in_world,
+            starts,
             params,
             progress,
         )

@@ -79,7 +79,7 @@ use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmenta
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]
@@ -97,13 +97,19 @@ fn trial_rigid_default() -> RigidParams {
 }
 
 /// The reduced-effort rigid parameters of the merge trials: asfm-rigid's defaults with 500
-/// instead of 5 000 initialization seeds and at most 5 instead of 20 rounds of 100
-/// Levenberg-Marquardt iterations (λrb adaptation and outlier rejection unchanged).
+/// instead of 5 000 initialization seeds (used only when a warm start is off or fails), at
+/// most 3 instead of 20 rounds of 30 instead of 100 Levenberg-Marquardt iterations, and a
+/// relative cost tolerance of 10⁻⁶ instead of 10⁻⁹ (λrb adaptation and outlier rejection
+/// unchanged). A union that is one rigid body converges from the warm start in 15-50
+/// iterations; one that is not still costs many times the threshold after 90, and
+/// otherwise it spent up to 500 iterations (6 s) getting there (docs/method/merge.md).
 #[cfg(feature = "rigid")]
 pub fn trial_rigid_default() -> RigidParams {
     RigidParams {
         init_seeds: 500,
-        max_rounds: 5,
+        max_rounds: 3,
+        round_iterations: 30,
+        cost_tolerance: 1e-6,
         ..RigidParams::default()
     }
 }
@@ -171,6 +177,11 @@ pub struct Params {
     /// inliers only, so a large segment fitted together with a small segment of another part
     /// rejects the small one's points and still looks rigid.
     pub max_rejected_fraction: f64,
+    /// Start every union fit from the two sides' fitted motions (and the final refit from
+    /// the trial's union) instead of asfm-rigid's scaled-orthographic seeds. Default true:
+    /// the question a trial asks is "does b move with a?", and a start at a's (or b's)
+    /// motion answers it in a few iterations (docs/method/merge.md has the timings).
+    pub warm_start: bool,
     /// The full rigid-body parameters (final refits). Default: asfm-rigid's defaults.
     pub rigid: RigidParams,
     /// The reduced-effort rigid-body parameters of the merge trials. Default: asfm-rigid's
@@ -189,6 +200,7 @@ impl Default for Params {
             refit_merged: true,
             merge_cost: MergeCost::Normalized,
             max_rejected_fraction: 0.1,
+            warm_start: true,
             rigid: RigidParams::default(),
             trial_rigid: trial_rigid_default(),
         }

@@ -218,10 +218,12 @@ pub fn merge_with(
             .map(|&(a, b, m)| {
                 let (ca, cb) = (&comps[a], &comps[b]);
                 let pts = union_sorted(&ca.points, &cb.points);
-                let body = fitter.fit(
+                let starts = [&ca.body, &cb.body];
+                let body = fitter.fit_from(
                     a,
                     &pts,
                     ca.fixed || cb.fixed,
+                    if params.warm_start { &starts[..] } else { &[] },
                     Effort::Trial,
                     &asfm_types::NoProgress,
                 );
@@ -346,11 +348,13 @@ pub fn merge_with(
             .par_iter()
             .map(|&i| {
                 let c = &comps[i];
+                let start = [&c.body];
                 let out = fitter
-                    .fit(
+                    .fit_from(
                         i,
                         &c.points,
                         c.fixed,
+                        if params.warm_start { &start[..] } else { &[] },
                         Effort::Final,
                         &asfm_types::NoProgress,
                     )

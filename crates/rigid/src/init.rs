@@ -253,3 +253,118 @@ pub(crate) fn initialize_fixed(data: &BodyData, rayspace: &RaySpace) -> Vec<Opti
         })
         .collect()
 }
+
+/// The pose of `body` at global frame `frame`: its own where it is seen, else interpolated
+/// between the nearest frames it is seen in on either side (slerp and lerp), else the
+/// nearest one's.
+fn pose_near(body: &asfm_types::RigidBody, frame: usize) -> Option<asfm_types::geom::Iso3> {
+    let after = body.frames.partition_point(|&f| f < frame);
+    match (after.checked_sub(1), body.frames.get(after)) {
+        (_, Some(&f)) if f == frame => body.w_from_body.get(after).copied(),
+        (Some(before), Some(&f_after)) => {
+            let f_before = body.frames[before];
+            let s = (frame - f_before) as f64 / (f_after - f_before) as f64;
+            let a = body.w_from_body[before];
+            let b = body.w_from_body[after];
+            let rotation = a
+                .rotation
+                .try_slerp(&b.rotation, s, 1e-12)
+                .unwrap_or(a.rotation);
+            let translation = a.translation.vector.lerp(&b.translation.vector, s);
+            Some(asfm_types::geom::Iso3::from_parts(
+                translation.into(),
+                rotation,
+            ))
+        }
+        (Some(before), None) => body.w_from_body.get(before).copied(),
+        (None, Some(_)) => body.w_from_body.first().copied(),
+        (None, None) => None,
+    }
+}
+
+/// The body-frame point nearest (least squares) to the sightings' rays under fixed poses;
+/// `None` with fewer than two sightings or (nearly) parallel rays.
+fn triangulate_in_body(
+    data: &BodyData,
+    point: usize,
+    rotations: &[UnitQuaternion<f64>],
+    translations: &[V3],
+) -> Option<V3> {
+    let range = data.point_start[point]..data.point_start[point + 1];
+    if range.len() < 2 {
+        return None;
+    }
+    let mut m = Matrix3::zeros();
+    let mut rhs = V3::zeros();
+    for sighting in &data.sightings[range.clone()] {
+        let cam = &data.cams[sighting.frame];
+        let ray_in_cam = V3::new(
+            (sighting.uv[0] - cam.cx) / cam.fx,
+            (sighting.uv[1] - cam.cy) / cam.fy,
+            1.0,
+        )
+        .normalize();
+        let body_from_w = rotations[sighting.frame].inverse();
+        let ray = body_from_w * (cam.cam_from_w.transpose() * ray_in_cam);
+        let center = body_from_w * (cam.center_in_w - translations[sighting.frame]);
+        let projector = Matrix3::identity() - ray * ray.transpose();
+        m += projector;
+        rhs += projector * center;
+    }
+    let eigen = m.symmetric_eigen();
+    if eigen.eigenvalues.min() < 1e-10 * range.len() as f64 {
+        return None;
+    }
+    m.try_inverse().map(|inverse| inverse * rhs)
+}
+
+/// Warm starts from already fitted bodies: for each `start`, its poses over `data`'s frames
+/// (interpolated where it is not seen) and every point triangulated in its body frame; the
+/// start whose reprojection error (sightings behind a camera count 10⁶ px²) is lowest wins.
+/// Returns the parameters and which points could be triangulated.
+pub(crate) fn initialize_from_bodies(
+    data: &BodyData,
+    starts: &[&asfm_types::RigidBody],
+) -> Option<(BodyParam, Vec<bool>)> {
+    let mut best: Option<(f64, BodyParam, Vec<bool>)> = None;
+    for start in starts {
+        let Some(poses) = data
+            .frames
+            .iter()
+            .map(|&f| pose_near(start, f))
+            .collect::<Option<Vec<_>>>()
+        else {
+            continue;
+        };
+        let rotations: Vec<UnitQuaternion<f64>> = poses.iter().map(|p| p.rotation).collect();
+        let translations: Vec<V3> = poses.iter().map(|p| p.translation.vector).collect();
+        let shape: Vec<Option<V3>> = (0..data.points.len())
+            .map(|p| triangulate_in_body(data, p, &rotations, &translations))
+            .collect();
+        let mut cost = 0.0;
+        for sighting in &data.sightings {
+            let Some(x) = shape[sighting.point] else {
+                continue;
+            };
+            let p_in_w = rotations[sighting.frame] * x + translations[sighting.frame];
+            cost += match data.cams[sighting.frame].residual(&p_in_w, sighting.uv, data.min_depth) {
+                Some((e, _)) => e[0] * e[0] + e[1] * e[1],
+                None => 1e6,
+            };
+        }
+        if best.as_ref().is_none_or(|(c, _, _)| cost < *c) {
+            let active = shape.iter().map(Option::is_some).collect();
+            let param = BodyParam {
+                rotations,
+                translations,
+                shape: shape
+                    .into_iter()
+                    .map(|x| x.unwrap_or_else(V3::zeros))
+                    .collect(),
+                origin_in_body: V3::zeros(),
+            };
+            best = Some((cost, param, active));
+        }
+    }
+    best.map(|(_, param, active)| (param, active))
+}

@@ -597,6 +597,36 @@ pub fn fit_body(
     params: &Params,
     progress: &dyn Progress,
 ) -> Result<RigidBody, Error> {
+    fit_body_from(
+        observations,
+        rayspace,
+        segment,
+        points,
+        fixed_in_world,
+        &[],
+        params,
+        progress,
+    )
+}
+
+/// [`fit_body`] started from already fitted bodies instead of the scaled-orthographic seeds:
+/// the union of two segments is tried with the motion of either (poses interpolated over the
+/// frames a body is not seen in, every point triangulated in its body frame) and the better
+/// start by reprojection error is refined as usual. This is how the merge stage tests "b
+/// moves with a": if it does, the start is already near the minimum. With no usable start
+/// (none seen near the union's frames) it falls back to the seeds. A body fixed in w ignores
+/// `starts` (it has no motion).
+#[allow(clippy::too_many_arguments)]
+pub fn fit_body_from(
+    observations: &Observations,
+    rayspace: &RaySpace,
+    segment: SegmentIdx,
+    points: &[PointIdx],
+    fixed_in_world: bool,
+    starts: &[&RigidBody],
+    params: &Params,
+    progress: &dyn Progress,
+) -> Result<RigidBody, Error> {
     params.validate()?;
     if rayspace.points.len() != observations.points() {
         return Err(Error::InvalidInput {
@@ -661,14 +691,29 @@ pub fn fit_body(
                 ),
             });
         }
-        init::initialize_moving(
-            &data,
-            rayspace,
-            params,
-            segment,
-            &sighting_active,
-            &point_active,
-        )?
+        match init::initialize_from_bodies(&data, starts) {
+            Some((param, triangulated))
+                if point_active
+                    .iter()
+                    .zip(&triangulated)
+                    .filter(|(a, t)| **a && **t)
+                    .count()
+                    >= params.min_points =>
+            {
+                for (a, t) in point_active.iter_mut().zip(triangulated) {
+                    *a &= t;
+                }
+                (param, 0)
+            }
+            _ => init::initialize_moving(
+                &data,
+                rayspace,
+                params,
+                segment,
+                &sighting_active,
+                &point_active,
+            )?,
+        }
     };
     let _ = init_seed;
     // Cheirality guard: a point closer to a camera than 5 % of the body's median depth counts
