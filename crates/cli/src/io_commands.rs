@@ -8,15 +8,19 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, clap::Args)]
 pub struct ImportArgs {
     /// Tracks CSV: `frame,point,u,v` (pixels, one row per sighting, any order).
-    #[arg(long)]
-    pub tracks: PathBuf,
+    #[arg(long, required_unless_present = "mat")]
+    pub tracks: Option<PathBuf>,
     /// Cameras CSV: `frame,time_s,px,py,pz,qw,qx,qy,qz,fx,fy,cx,cy,width,height[,sx,sy,sz]`.
     /// Without it the tracks are affine (unknown cameras) and only camera-free stages run.
-    #[arg(long)]
+    #[arg(long, requires = "tracks")]
     pub cameras: Option<PathBuf>,
     /// Labels CSV: `point,part` (gives a labels-only truth for the segmentation metrics).
-    #[arg(long)]
+    #[arg(long, requires = "tracks")]
     pub labels: Option<PathBuf>,
+    /// A Hopkins155-style MAT v5 file instead of CSV: `y` (or `x`) 3 × P × F homogeneous
+    /// image points become affine tracks, `s` the labels; `K` is not kept (see docs/FORMATS.md).
+    #[arg(long, conflicts_with_all = ["tracks", "cameras", "labels"])]
+    pub mat: Option<PathBuf>,
     /// The run folder to create.
     #[arg(long)]
     pub out: PathBuf,
@@ -59,12 +63,21 @@ pub struct ExportArgs {
 /// `asfm import`.
 pub fn import(args: ImportArgs) -> Result<()> {
     let start = std::time::Instant::now();
-    let (observations, truth) = asfm_io::import_csv(
-        &args.tracks,
-        args.cameras.as_deref(),
-        args.labels.as_deref(),
-    )?;
-    let summary = format!(
+    let (observations, truth, notes) = match (&args.mat, &args.tracks) {
+        (Some(mat), _) => {
+            let m = asfm_io::import_mat(mat)?;
+            let mut notes = vec![format!("points from `{}`", m.points_variable)];
+            notes.extend(m.notes);
+            (m.observations, m.truth, notes)
+        }
+        (None, Some(tracks)) => {
+            let (o, t) =
+                asfm_io::import_csv(tracks, args.cameras.as_deref(), args.labels.as_deref())?;
+            (o, t, vec![])
+        }
+        (None, None) => bail!("give --tracks FILE (CSV) or --mat FILE"),
+    };
+    let mut summary = format!(
         "imported {} frames × {} points, {} sightings, cameras {}, labels {}",
         observations.frames(),
         observations.points(),
@@ -76,6 +89,9 @@ pub fn import(args: ImportArgs) -> Result<()> {
         },
         if truth.is_some() { "given" } else { "none" }
     );
+    for n in &notes {
+        summary.push_str(&format!("\nnote: {n}"));
+    }
     asfm_pipeline::import(
         &args.out,
         observations,

@@ -176,11 +176,28 @@ fn bincode_config() -> impl bincode::config::Config {
 
 /// Encodes an artifact as header + payload bytes.
 pub fn encode<A: Artifact>(value: &A, provenance: &Provenance) -> Result<Vec<u8>, Error> {
-    let payload =
-        bincode::serde::encode_to_vec(value, bincode_config()).map_err(|e| Error::Encode {
-            kind: A::KIND,
-            reason: e.to_string(),
-        })?;
+    let (mut header, payload) = encode_parts(value, provenance)?;
+    header.reserve_exact(payload.len());
+    header.extend_from_slice(&payload);
+    Ok(header)
+}
+
+/// The header bytes and the payload bytes of an artifact, apart (so a large payload is never
+/// copied). The payload's size is counted first so it is allocated once: an imported
+/// 20 000 × 500 trajectory matrix is 170 MB.
+fn encode_parts<A: Artifact>(
+    value: &A,
+    provenance: &Provenance,
+) -> Result<(Vec<u8>, Vec<u8>), Error> {
+    let encode_error = |e: bincode::error::EncodeError| Error::Encode {
+        kind: A::KIND,
+        reason: e.to_string(),
+    };
+    let mut size = bincode::enc::write::SizeWriter::default();
+    bincode::serde::encode_into_writer(value, &mut size, bincode_config()).map_err(encode_error)?;
+    let mut payload = Vec::with_capacity(size.bytes_written);
+    bincode::serde::encode_into_std_write(value, &mut payload, bincode_config())
+        .map_err(encode_error)?;
     let payload_digest: Digest = *blake3::hash(&payload).as_bytes();
     let mut header = Vec::with_capacity(256);
     header.extend_from_slice(&MAGIC);
@@ -201,8 +218,7 @@ pub fn encode<A: Artifact>(value: &A, provenance: &Provenance) -> Result<Vec<u8>
     header[8..12].copy_from_slice(&header_len.to_le_bytes());
     let check = blake3::hash(&header);
     header.extend_from_slice(&check.as_bytes()[..8]);
-    header.extend_from_slice(&payload);
-    Ok(header)
+    Ok((header, payload))
 }
 
 fn put_str(out: &mut Vec<u8>, s: &str) {
@@ -445,15 +461,20 @@ pub fn write_artifact<A: Artifact>(
     value: &A,
     provenance: &Provenance,
 ) -> Result<Header, Error> {
-    let bytes = encode(value, provenance)?;
-    let header = parse_header(&bytes, path)?;
-    atomic_write(path, &bytes)?;
+    let (header_bytes, payload) = encode_parts(value, provenance)?;
+    let header = parse_header(&header_bytes, path)?;
+    atomic_write_parts(path, &[&header_bytes, &payload])?;
     Ok(header)
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename,
 /// fsync of the folder. A crash leaves the old file or the new one, never a mix.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    atomic_write_parts(path, &[bytes])
+}
+
+/// [`atomic_write`] of the concatenation of `parts`.
+fn atomic_write_parts(path: &Path, parts: &[&[u8]]) -> Result<(), Error> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -471,7 +492,9 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     let result = (|| {
         let mut file =
             std::fs::File::create(&tmp).map_err(|e| io("creating a temporary file", e))?;
-        file.write_all(bytes).map_err(|e| io("writing", e))?;
+        for bytes in parts {
+            file.write_all(bytes).map_err(|e| io("writing", e))?;
+        }
         file.sync_all().map_err(|e| io("syncing", e))?;
         drop(file);
         std::fs::rename(&tmp, path).map_err(|e| io("renaming into place", e))?;

@@ -4,11 +4,20 @@ use asfm_types::{ArticulatedModel, GroundTruth, JointKind, Observations};
 use std::fmt::Write;
 
 /// `frame,point,u,v`: one row per sighting, in the import format (frame index, point id).
+/// Pixels are written in Rust's shortest round-trip form, so import reads back the same bits.
+/// A point never seen gets one row `0,<id>,,` (no sighting) so that import keeps its column.
 pub fn tracks_csv(obs: &Observations) -> String {
     let mut out = String::from("frame,point,u,v\n");
+    let mut seen = vec![false; obs.points()];
     for f in 0..obs.frames() {
         for (p, uv) in obs.tracks.frame(f) {
+            seen[p] = true;
             let _ = writeln!(out, "{f},{},{},{}", obs.point_ids[p], uv[0], uv[1]);
+        }
+    }
+    if obs.frames() > 0 {
+        for (p, _) in seen.iter().enumerate().filter(|(_, s)| !**s) {
+            let _ = writeln!(out, "0,{},,", obs.point_ids[p]);
         }
     }
     out

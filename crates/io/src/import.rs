@@ -2,11 +2,12 @@
 //!
 //! Every error names the file, the line (1-based, the header is line 1) and the column.
 
+use crate::mat::{MatError, MatVariable};
 use asfm_types::geom::{Iso3, Rot3, V3};
 use asfm_types::{
     Camera, ComponentTruth, GroundTruth, Intrinsics, Observations, PartTruth, TrajectoryMatrix,
 };
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 /// A problem in an input file.
@@ -32,6 +33,9 @@ pub enum ImportError {
         /// What is wrong and how to fix it.
         problem: String,
     },
+    /// A MAT file cannot be read or lacks what a Hopkins-style import needs.
+    #[error(transparent)]
+    Mat(#[from] MatError),
 }
 
 fn bad(path: &Path, line: u64, column: &str, problem: impl Into<String>) -> ImportError {
@@ -50,35 +54,43 @@ struct Table {
     rows: Vec<(u64, csv::StringRecord)>,
 }
 
+type CsvReader = csv::Reader<std::io::BufReader<std::fs::File>>;
+
+/// Opens a CSV file and checks its header names every required column.
+fn open_csv(path: &Path, required: &[&str]) -> Result<(CsvReader, Vec<String>), ImportError> {
+    let file = std::fs::File::open(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .flexible(false)
+        .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
+    let columns: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(path, 1, "header", format!("cannot read the header: {e}")))?
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for r in required {
+        if !columns.iter().any(|c| c == r) {
+            return Err(bad(
+                path,
+                1,
+                r,
+                format!(
+                    "missing; the header must name the columns {}",
+                    required.join(",")
+                ),
+            ));
+        }
+    }
+    Ok((reader, columns))
+}
+
 impl Table {
     fn read(path: &Path, required: &[&str]) -> Result<Table, ImportError> {
-        let file = std::fs::File::open(path).map_err(|source| ImportError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let mut reader = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
-            .flexible(false)
-            .from_reader(std::io::BufReader::new(file));
-        let columns: Vec<String> = reader
-            .headers()
-            .map_err(|e| bad(path, 1, "header", format!("cannot read the header: {e}")))?
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        for r in required {
-            if !columns.iter().any(|c| c == r) {
-                return Err(bad(
-                    path,
-                    1,
-                    r,
-                    format!(
-                        "missing; the header must name the columns {}",
-                        required.join(",")
-                    ),
-                ));
-            }
-        }
+        let (mut reader, columns) = open_csv(path, required)?;
         let mut rows = vec![];
         for rec in reader.records() {
             let rec = rec.map_err(|e| {
@@ -134,74 +146,167 @@ impl Table {
     }
 }
 
+fn field(rec: &csv::ByteRecord, i: usize) -> &str {
+    rec.get(i)
+        .map(|b| std::str::from_utf8(b).unwrap_or("\u{fffd}"))
+        .unwrap_or("")
+}
+
+fn parse_integer(path: &Path, line: u64, name: &str, raw: &str) -> Result<u64, ImportError> {
+    raw.parse().map_err(|_| {
+        bad(
+            path,
+            line,
+            name,
+            format!("`{raw}` is not a non-negative integer"),
+        )
+    })
+}
+
+fn parse_float(path: &Path, line: u64, name: &str, raw: &str) -> Result<f64, ImportError> {
+    let v: f64 = raw
+        .parse()
+        .map_err(|_| bad(path, line, name, format!("`{raw}` is not a number")))?;
+    if !v.is_finite() {
+        return Err(bad(
+            path,
+            line,
+            name,
+            format!("`{raw}` is not finite; a missing sighting is a missing row"),
+        ));
+    }
+    Ok(v)
+}
+
+/// Reads the next record into `rec`; `false` at the end of the file.
+fn next_record(
+    path: &Path,
+    reader: &mut CsvReader,
+    rec: &mut csv::ByteRecord,
+) -> Result<bool, ImportError> {
+    reader.read_byte_record(rec).map_err(|e| {
+        let line = e.position().map_or(0, |p| p.line());
+        bad(path, line, "row", format!("{e}"))
+    })
+}
+
+const TRACK_COLUMNS: [&str; 4] = ["frame", "point", "u", "v"];
+
+/// The tracks file's column indices of frame, point, u, v.
+fn track_columns(columns: &[String]) -> [usize; 4] {
+    TRACK_COLUMNS.map(|name| columns.iter().position(|c| c == name).unwrap_or(0))
+}
+
+/// The line of the first sighting of (`frame_id`, `point_id`) in the tracks file (for the
+/// message about a duplicate; read again because lines are not kept).
+fn first_sighting_line(path: &Path, frame_id: u64, point_id: u64) -> u64 {
+    let Ok((mut reader, columns)) = open_csv(path, &TRACK_COLUMNS) else {
+        return 0;
+    };
+    let [c_frame, c_point, c_u, c_v] = track_columns(&columns);
+    let mut rec = csv::ByteRecord::new();
+    while let Ok(true) = next_record(path, &mut reader, &mut rec) {
+        if field(&rec, c_frame).parse() == Ok(frame_id)
+            && field(&rec, c_point).parse() == Ok(point_id)
+            && !(field(&rec, c_u).is_empty() && field(&rec, c_v).is_empty())
+        {
+            return rec.position().map_or(0, |p| p.line());
+        }
+    }
+    0
+}
+
 /// Reads `frame,point,u,v` tracks, an optional cameras file and an optional `point,part`
 /// labels file. Frames are the cameras file's frames (sorted by frame number) or, without
 /// cameras, the frames named in the tracks; points are sorted by id and keep their ids in
-/// `point_ids`. With labels, a labels-only truth comes back too (its root part is the part of
-/// the smallest label, by the convention that label 0 is the main body).
+/// `point_ids`. A row whose `u` and `v` are both empty names a point without a sighting in
+/// that frame (the export writes one for every point never seen, so export → import keeps
+/// every point column). With labels, a labels-only truth comes back too (its root part is the
+/// part of the smallest label, by the convention that label 0 is the main body).
+///
+/// The tracks file is streamed twice: once for the frame and point ids, once for the pixels,
+/// which go straight into the trajectory matrix, so memory is the matrix alone.
 pub fn import_csv(
     tracks_path: &Path,
     cameras_path: Option<&Path>,
     labels_path: Option<&Path>,
 ) -> Result<(Observations, Option<GroundTruth>), ImportError> {
-    let tracks = Table::read(tracks_path, &["frame", "point", "u", "v"])?;
-    let mut sightings = Vec::with_capacity(tracks.rows.len());
-    for (line, rec) in &tracks.rows {
-        let frame = tracks.integer(*line, rec, "frame")?;
-        let point = tracks.integer(*line, rec, "point")?;
-        let u = tracks.float(*line, rec, "u")?;
-        let v = tracks.float(*line, rec, "v")?;
-        sightings.push((*line, frame, point, [u, v]));
-    }
-
     let cameras = match cameras_path {
         Some(p) => Some(read_cameras(p)?),
         None => None,
     };
+    let path = tracks_path;
+    let mut rec = csv::ByteRecord::new();
+
+    // Pass 1: the ids, and every error in them.
+    let (mut reader, columns) = open_csv(path, &TRACK_COLUMNS)?;
+    let [c_frame, c_point, c_u, c_v] = track_columns(&columns);
+    let mut frame_set: BTreeSet<u64> = BTreeSet::new();
+    let mut point_set: HashSet<u64> = HashSet::new();
+    while next_record(path, &mut reader, &mut rec)? {
+        let line = rec.position().map_or(0, |p| p.line());
+        let frame_id = parse_integer(path, line, "frame", field(&rec, c_frame))?;
+        let point_id = parse_integer(path, line, "point", field(&rec, c_point))?;
+        match &cameras {
+            Some(c) if !c.contains_key(&frame_id) => {
+                return Err(bad(
+                    path,
+                    line,
+                    "frame",
+                    format!("frame {frame_id} has no camera in the cameras file"),
+                ));
+            }
+            Some(_) => {}
+            None => {
+                frame_set.insert(frame_id);
+            }
+        }
+        point_set.insert(point_id);
+    }
+    drop(reader);
     let frame_ids: Vec<u64> = match &cameras {
         Some(c) => c.keys().copied().collect(),
-        None => sightings
-            .iter()
-            .map(|s| s.1)
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect(),
+        None => frame_set.into_iter().collect(),
     };
-    let frame_idx: BTreeMap<u64, usize> =
+    let mut point_ids: Vec<u64> = point_set.into_iter().collect();
+    point_ids.sort_unstable();
+    let frame_of: HashMap<u64, usize> =
         frame_ids.iter().enumerate().map(|(i, f)| (*f, i)).collect();
-    let point_ids: Vec<u64> = sightings
-        .iter()
-        .map(|s| s.2)
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    let point_idx: BTreeMap<u64, usize> =
+    let point_of: HashMap<u64, usize> =
         point_ids.iter().enumerate().map(|(i, p)| (*p, i)).collect();
 
+    // Pass 2: the pixels, straight into the matrix.
     let mut matrix = TrajectoryMatrix::new(frame_ids.len(), point_ids.len());
-    let mut seen: BTreeMap<(usize, usize), u64> = BTreeMap::new();
-    for (line, frame, point, uv) in &sightings {
-        let Some(&f) = frame_idx.get(frame) else {
-            return Err(bad(
-                tracks_path,
-                *line,
-                "frame",
-                format!("frame {frame} has no camera in the cameras file"),
-            ));
+    let (mut reader, _) = open_csv(path, &TRACK_COLUMNS)?;
+    while next_record(path, &mut reader, &mut rec)? {
+        let line = rec.position().map_or(0, |p| p.line());
+        let frame_id = parse_integer(path, line, "frame", field(&rec, c_frame))?;
+        let point_id = parse_integer(path, line, "point", field(&rec, c_point))?;
+        let (Some(&f), Some(&p)) = (frame_of.get(&frame_id), point_of.get(&point_id)) else {
+            return Err(bad(path, line, "row", "the file changed while it was read"));
         };
-        let p = point_idx[point];
-        if let Some(first) = seen.insert((f, p), *line) {
+        let (raw_u, raw_v) = (field(&rec, c_u), field(&rec, c_v));
+        if raw_u.is_empty() && raw_v.is_empty() {
+            continue; // the point exists but is not seen in this frame
+        }
+        let u = parse_float(path, line, "u", raw_u)?;
+        let v = parse_float(path, line, "v", raw_v)?;
+        if matrix.is_visible(f, p) {
+            let first = first_sighting_line(path, frame_id, point_id);
             return Err(bad(
-                tracks_path,
-                *line,
+                path,
+                line,
                 "point",
                 format!(
-                    "duplicate sighting of point {point} in frame {frame} (first on line {first})"
+                    "duplicate sighting of point {point_id} in frame {frame_id} (first on line {first})"
                 ),
             ));
         }
-        matrix.set(f, p, *uv);
+        matrix.set(f, p, [u, v]);
     }
+    drop(reader);
+    let point_idx: BTreeMap<u64, usize> =
+        point_ids.iter().enumerate().map(|(i, p)| (*p, i)).collect();
 
     let (times_s, cams) = match cameras {
         Some(c) => {
@@ -214,7 +319,7 @@ pub fn import_csv(
         times_s,
         cameras: cams,
         tracks: matrix,
-        point_ids: point_ids.clone(),
+        point_ids,
         source: format!("import:{}", tracks_path.display()),
     };
 
@@ -249,7 +354,13 @@ fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
                 ),
             ));
         }
-        let q = Rot3::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz));
+        // A quaternion already unit to rounding is kept bit for bit (export → import exact).
+        let quat = nalgebra::Quaternion::new(qw, qx, qy, qz);
+        let q = if (norm - 1.0).abs() <= 4.0 * f64::EPSILON {
+            Rot3::new_unchecked(quat)
+        } else {
+            Rot3::from_quaternion(quat)
+        };
         let intrinsics = Intrinsics {
             fx: f("fx")?,
             fy: f("fy")?,
@@ -273,7 +384,11 @@ fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
             if s.norm() < 1e-12 {
                 return Err(bad(path, line, "sx", "the Sun direction is zero"));
             }
-            Some(s.normalize())
+            if (s.norm() - 1.0).abs() <= 4.0 * f64::EPSILON {
+                Some(s)
+            } else {
+                Some(s.normalize())
+            }
         } else {
             None
         };
@@ -333,16 +448,22 @@ fn read_labels(path: &Path, point_idx: &BTreeMap<u64, usize>) -> Result<GroundTr
             format!("point {id} of the tracks has no label; label every point"),
         ));
     }
+    let labels: Vec<u64> = labels.iter().map(|l| l.unwrap_or(0)).collect();
+    Ok(labels_truth(&labels))
+}
+
+/// A labels-only truth: one part (and one component) per distinct label, in increasing label
+/// order, named `part_<label>`; the root is the smallest label's part.
+fn labels_truth(labels: &[u64]) -> GroundTruth {
     let parts: Vec<u64> = labels
         .iter()
-        .flatten()
         .copied()
         .collect::<BTreeSet<_>>()
         .into_iter()
         .collect();
     let part_idx: BTreeMap<u64, usize> = parts.iter().enumerate().map(|(i, p)| (*p, i)).collect();
-    let point_part: Vec<usize> = labels.iter().map(|l| part_idx[&l.unwrap_or(0)]).collect();
-    Ok(GroundTruth {
+    let point_part: Vec<usize> = labels.iter().map(|l| part_idx[l]).collect();
+    GroundTruth {
         components: parts
             .iter()
             .enumerate()
@@ -371,6 +492,150 @@ fn read_labels(path: &Path, point_idx: &BTreeMap<u64, usize>) -> Result<GroundTr
         points_in_part: None,
         w_from_part: None,
         outliers: vec![],
+    }
+}
+
+/// What [`import_mat`] read from a Hopkins-style `.mat` file.
+#[derive(Debug, Clone)]
+pub struct MatImport {
+    /// The tracks (affine / unknown cameras: `cameras` is `None`), frames `0..F` with
+    /// `times_s` the frame index, point ids `0..P` (MATLAB column `p + 1`).
+    pub observations: Observations,
+    /// A labels-only truth from `s`, when the file has it.
+    pub truth: Option<GroundTruth>,
+    /// The variable the points came from (`y` or `x`).
+    pub points_variable: String,
+    /// What was read but not kept (`K`, other variables, skipped arrays), for the user.
+    pub notes: Vec<String>,
+}
+
+/// Reads a Hopkins155-style MAT v5 file: `y` (or, without `y`, `x`) as 3 × P × F homogeneous
+/// image points (or 2 × P × F, or 3 × P for one frame) become the tracks (each point divided by
+/// its third coordinate; a NaN coordinate marks the point unseen in that frame), `s` (P
+/// labels, any numeric class, non-negative integers) a labels-only truth. `K` cannot be kept
+/// (observations hold intrinsics only inside camera poses, and these files have none): it is
+/// reported in [`MatImport::notes`]; the tracks stay in the file's units.
+pub fn import_mat(path: &Path) -> Result<MatImport, ImportError> {
+    let file = crate::mat::read_mat(path)?;
+    let var_err = |variable: &str, problem: String| {
+        ImportError::Mat(MatError::Variable {
+            path: path.to_path_buf(),
+            variable: variable.to_string(),
+            problem,
+        })
+    };
+    let (name, pts): (&str, &MatVariable) = match (file.get("y"), file.get("x")) {
+        (Some(y), _) => ("y", y),
+        (None, Some(x)) => ("x", x),
+        _ => {
+            return Err(var_err(
+                "y",
+                format!(
+                    "missing: a Hopkins-style file holds `y` or `x` (3 × P × F image points); this one holds [{}]",
+                    file.names().join(", ")
+                ),
+            ));
+        }
+    };
+    let (rows, points, frames) = match pts.dims.as_slice() {
+        [r, p] => (*r, *p, 1),
+        [r, p, f] => (*r, *p, *f),
+        d => {
+            return Err(var_err(
+                name,
+                format!("has dimensions {d:?}; expected 3 × P × F"),
+            ));
+        }
+    };
+    if !(rows == 2 || rows == 3) || points == 0 || frames == 0 {
+        return Err(var_err(
+            name,
+            format!(
+                "has dimensions {:?}; expected 3 × P × F (homogeneous points) with P, F > 0",
+                pts.dims
+            ),
+        ));
+    }
+    let mut tracks = TrajectoryMatrix::new(frames, points);
+    for f in 0..frames {
+        for p in 0..points {
+            let get = |r: usize| pts.values[r + rows * (p + points * f)];
+            let (u, v, w) = (get(0), get(1), if rows == 3 { get(2) } else { 1.0 });
+            if u.is_nan() || v.is_nan() || w.is_nan() {
+                continue;
+            }
+            let at = format!("{name}(:,{},{})", p + 1, f + 1);
+            if !(u.is_finite() && v.is_finite() && w.is_finite()) {
+                return Err(var_err(
+                    name,
+                    format!("{at} is not finite ({u}, {v}, {w}); use NaN for an unseen point"),
+                ));
+            }
+            if w == 0.0 {
+                return Err(var_err(
+                    name,
+                    format!("{at} has third coordinate 0 (a point at infinity)"),
+                ));
+            }
+            tracks.set(f, p, if w == 1.0 { [u, v] } else { [u / w, v / w] });
+        }
+    }
+    let truth = match file.get("s") {
+        Some(s) => {
+            if s.len() != points {
+                return Err(var_err(
+                    "s",
+                    format!(
+                        "holds {} labels ({:?}) but `{name}` has {points} points",
+                        s.len(),
+                        s.dims
+                    ),
+                ));
+            }
+            let mut labels = Vec::with_capacity(points);
+            for (i, l) in s.values.iter().enumerate() {
+                if !(l.is_finite() && *l >= 0.0 && l.fract() == 0.0 && *l < 2f64.powi(53)) {
+                    return Err(var_err(
+                        "s",
+                        format!("s({}) is {l}; labels must be non-negative integers", i + 1),
+                    ));
+                }
+                labels.push(*l as u64);
+            }
+            Some(labels_truth(&labels))
+        }
+        None => None,
+    };
+    let mut notes = vec![];
+    if let Some(k) = file.get("K") {
+        notes.push(format!(
+            "`K` ({:?}) is not kept: observations without camera poses hold no intrinsics; the tracks stay in the file's pixels",
+            k.dims
+        ));
+    }
+    let ignored: Vec<&str> = file
+        .variables
+        .iter()
+        .map(|v| v.name.as_str())
+        .filter(|n| ![name, "s", "K"].contains(n))
+        .collect();
+    if !ignored.is_empty() {
+        notes.push(format!("ignored variables: {}", ignored.join(", ")));
+    }
+    for s in &file.skipped {
+        notes.push(format!("skipped `{}`: {}", s.name, s.reason));
+    }
+    Ok(MatImport {
+        observations: Observations {
+            times_s: (0..frames).map(|f| f as f64).collect(),
+            cameras: None,
+            tracks,
+            point_ids: (0..points as u64).collect(),
+            source: format!("import:{} ({name})", path.display()),
+        },
+        truth,
+        points_variable: name.to_string(),
+        notes,
     })
 }
 

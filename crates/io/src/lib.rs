@@ -12,7 +12,7 @@
 //! |-------|-------|
 //! | 4     | magic `ASFM` |
 //! | 2     | format version ([`FORMAT_VERSION`]) |
-//! | 2     | artifact kind code ([`ArtifactKind::code`]) |
+//! | 2     | artifact kind code ([`asfm_types::ArtifactKind::code`]) |
 //! | 4     | header length in bytes, including this prefix and the header checksum |
 //! | 2 + n | producing stage name (u16 length, UTF-8) |
 //! | 4     | producing stage version |
@@ -30,6 +30,12 @@
 //! Writes go to a temporary file in the same folder, are fsynced, then renamed over the
 //! destination, so a reader sees the old file or the new one, never a partial one.
 //!
+//! The crate also reads and writes the files of other tools (docs/FORMATS.md, "Import
+//! formats"): [`import`] reads tracks, cameras and labels CSV (streamed) and measurement
+//! matrices, [`mat`] reads the numeric subset of MAT v5 (zlib-compressed elements included)
+//! for Hopkins155-style files ([`import_mat`]), [`export`] writes CSV, npy, PLY, URDF, joint
+//! CSV and JSON.
+//!
 //! ```
 //! use asfm_io::{Provenance, decode, encode};
 //! use asfm_types::{Evaluation, Artifact};
@@ -46,10 +52,12 @@ mod container;
 pub mod export;
 pub mod import;
 mod inspect;
+pub mod mat;
 
 pub use container::{
     Digest, Error, FORMAT_VERSION, Header, MAGIC, Provenance, atomic_write, decode, digest_hex,
     encode, parse_header, read_artifact, read_header, write_artifact,
 };
-pub use import::{DenseMatrix, ImportError, import_csv, read_matrix};
+pub use import::{DenseMatrix, ImportError, MatImport, import_csv, import_mat, read_matrix};
 pub use inspect::{InspectReport, inspect};
+pub use mat::{MatError, MatFile, MatVariable, read_mat};

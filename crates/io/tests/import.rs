@@ -216,3 +216,43 @@ fn labels_export_round_trips() {
     let truth = truth.unwrap();
     assert_eq!(labels_csv(&obs, &truth), "point,part\n4,1\n8,0\n");
 }
+
+#[test]
+fn never_seen_points_and_camera_poses_survive_export_then_import_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut obs = scene();
+    for f in 0..obs.frames() {
+        obs.tracks.clear(f, 2); // point id 12 is never seen
+    }
+    let text = tracks_csv(&obs);
+    assert!(text.contains("\n0,12,,\n"), "{text}");
+    let t = write(dir.path(), "tracks.csv", &text);
+    let c = write(dir.path(), "cameras.csv", &cameras_csv(&obs).unwrap());
+    let (back, _) = import_csv(&t, Some(&c), None).unwrap();
+    assert_eq!(back.point_ids, obs.point_ids);
+    assert_eq!(back.tracks, obs.tracks);
+    // Unit quaternions and Sun directions come back with the same bits.
+    assert_eq!(back.cameras, obs.cameras);
+    // A duplicate names both lines (the first is found by reading the file again).
+    let dup = write(
+        dir.path(),
+        "dup.csv",
+        "frame,point,u,v\n0,1,,\n1,1,2,3\n0,1,5,6\n0,2,1,1\n1,1,4,4\n",
+    );
+    expect_bad(
+        import_csv(&dup, None, None).unwrap_err(),
+        "dup.csv",
+        6,
+        "point",
+        "point 1 in frame 1 (first on line 3)",
+    );
+    // A half-empty sighting is still an error.
+    let half = write(dir.path(), "half.csv", "frame,point,u,v\n0,1,,3\n");
+    expect_bad(
+        import_csv(&half, None, None).unwrap_err(),
+        "half.csv",
+        2,
+        "u",
+        "not a number",
+    );
+}

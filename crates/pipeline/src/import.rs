@@ -9,7 +9,9 @@ use std::path::Path;
 
 /// Writes `observations.asfm` (and `truth.asfm` when labels were given) into `dir` and marks
 /// the folder as imported: `asfm run` there starts after import and never simulates. Both
-/// values are validated before anything is written, so a failed import writes nothing.
+/// values are validated before anything is written, so a failed import writes nothing. When
+/// `dir` already holds a run, its other artifacts (`*.asfm`) and `evaluation.json` are removed
+/// so that nothing computed from earlier observations survives (its `config.toml` is kept).
 pub fn import(
     dir: &Path,
     observations: Observations,
@@ -34,6 +36,7 @@ pub fn import(
         path: dir.to_path_buf(),
         source,
     })?;
+    remove_stale(dir)?;
     let provenance = Provenance::new("import", 1);
     let mut outputs = BTreeMap::new();
     let h = asfm_io::write_artifact(&dir.join("observations.asfm"), &observations, &provenance)?;
@@ -69,4 +72,23 @@ pub fn import(
         )]),
     };
     manifest.save(&dir.join("manifest.json"))
+}
+
+/// Removes the artifacts of an earlier run in `dir`, except the two the import rewrites.
+fn remove_stale(dir: &Path) -> Result<(), Error> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    };
+    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
+        let path = entry.map_err(io(dir))?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let stale =
+            (name.ends_with(".asfm") && name != "observations.asfm" && name != "truth.asfm")
+                || name == "evaluation.json";
+        if stale && path.is_file() {
+            std::fs::remove_file(&path).map_err(io(&path))?;
+        }
+    }
+    Ok(())
 }

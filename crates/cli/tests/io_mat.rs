@@ -1,0 +1,152 @@
+//! `asfm import --mat` on the Hopkins-style fixtures, then `asfm run` (segment in LSA mode,
+//! then factor), and failed imports that write nothing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn asfm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_asfm"))
+        .args(args)
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("the asfm binary runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = asfm(args);
+    assert!(
+        out.status.success(),
+        "asfm {args:?} failed ({:?}):\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs asfm expecting exit code 1 and a one-line error; returns stderr.
+fn fails(args: &[&str]) -> String {
+    let out = asfm(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "asfm {args:?}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    stderr
+}
+
+fn fixture(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
+}
+
+#[test]
+fn import_mat_then_run_segments_the_two_bodies() {
+    let dir = tempfile::tempdir().unwrap();
+    for file in ["hopkins_two_body.mat", "hopkins_two_body_compressed.mat"] {
+        let run = dir.path().join(file).to_string_lossy().into_owned();
+        let summary = ok(&["import", "--mat", &fixture(file), "--out", &run]);
+        assert!(
+            summary.contains("12 frames × 44 points") && summary.contains("labels given"),
+            "{summary}"
+        );
+        if file == "hopkins_two_body.mat" {
+            assert!(summary.contains("`K`"), "K not reported: {summary}");
+        }
+        // Hopkins benchmarks give the number of motions: two bodies, k = 2.
+        let eval: serde_json::Value = serde_json::from_str(&ok(&[
+            "-q",
+            "run",
+            "--out",
+            &run,
+            "--set",
+            "segment.k=2",
+            "--json",
+        ]))
+        .unwrap();
+        let seg = &eval["segmentation"];
+        let miss = seg["misclassification"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no misclassification reported: {eval}"));
+        assert_eq!(seg["points"].as_f64(), Some(44.0), "{eval}");
+        assert_eq!(seg["parts_truth"].as_f64(), Some(2.0), "{eval}");
+        // Two independent affine motions, 0.2 px noise: LSA separates them.
+        assert!(miss <= 0.05, "misclassification {miss}: {eval}");
+        // Camera stages are skipped, the affine factorization runs.
+        assert!(eval["timing_s"]["factor"].is_number(), "{eval}");
+        assert!(eval["timing_s"].get("rayspace").is_none(), "{eval}");
+    }
+}
+
+fn entries(dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(dir)
+        .map(|r| r.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_failed_import_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_string_lossy().into_owned();
+    let bytes = std::fs::read(fixture("hopkins_two_body_compressed.mat")).unwrap();
+    let cut = dir.path().join("cut.mat");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let e = fails(&["import", "--mat", &cut.to_string_lossy(), "--out", &out_s]);
+    assert!(
+        e.contains("cut.mat") && e.contains("variable `y`") && e.contains("truncated"),
+        "{e}"
+    );
+    assert!(!out.exists(), "a failed import created {}", out.display());
+
+    let tracks = dir.path().join("tracks.csv");
+    std::fs::write(&tracks, "frame,point,u,v\n0,1,2,3\n0,1,4,5\n").unwrap();
+    let e = fails(&[
+        "import",
+        "--tracks",
+        &tracks.to_string_lossy(),
+        "--out",
+        &out_s,
+    ]);
+    assert!(e.contains("tracks.csv:3") && e.contains("duplicate"), "{e}");
+    assert!(!out.exists());
+
+    // Into an existing folder: nothing is added or replaced either.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), "x").unwrap();
+    fails(&["import", "--mat", &cut.to_string_lossy(), "--out", &out_s]);
+    assert_eq!(entries(&out), vec![out.join("keep.txt")]);
+}
+
+#[test]
+fn importing_over_an_earlier_run_removes_its_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    for stale in ["model.asfm", "segmentation.asfm", "evaluation.json"] {
+        std::fs::write(out.join(stale), "from an earlier run").unwrap();
+    }
+    std::fs::write(out.join("notes.txt"), "the user's").unwrap();
+    ok(&[
+        "import",
+        "--mat",
+        &fixture("hopkins_two_body.mat"),
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    let mut names: Vec<String> = entries(&out)
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "manifest.json",
+            "notes.txt",
+            "observations.asfm",
+            "truth.asfm"
+        ]
+    );
+}
