@@ -18,14 +18,20 @@ check:
     cargo clippy --workspace --all-targets -- -D warnings
     cargo test --workspace
 
-# criterion benches of every crate
-bench:
-    cargo bench --workspace
+# criterion benches of every crate (a short pass: `just bench --bench '*' -- --quick`)
+bench *ARGS:
+    cargo bench --workspace {{ARGS}}
+
+# asfm against numpy/LAPACK, scikit-learn, SciPy and Ceres on the same data, one table
+# (documented in tools/README.md; PEERS_THREADS, PEERS_RUNS as in tools/peers/run.sh)
+peers *ARGS:
+    bash tools/peers/run.sh {{ARGS}}
 
 # regenerate the committed fixtures
 fixtures:
     cargo run --release -p asfm -- run --out fixtures/small --set sim.points=300 --set sim.frames=30 --until sim
 
-# the seed's experiments
+# the seed's experiments (docs/SWEEPS.md): just sweep illumination sweeps/illum --jobs 2
+# (ARGS: --jobs N, --set stage.key=value, --emit-jobs FILE; PRESET: illumination, nmc-completion)
 sweep PRESET OUT *ARGS:
     cargo run --release -p asfm -- sweep --preset {{PRESET}} --out {{OUT}} {{ARGS}}

@@ -1,0 +1,780 @@
+//! # asfm-peers: asfm's side of the peer benchmarks
+//!
+//! Generates the default scene (`asfm_sim` defaults: NMC, 100 frames, 2 000 points), and for
+//! each comparison of issue 13 exports the data to `.npy` files for `tools/peers/run.py` and
+//! times asfm's own work (median of `--runs` runs after one warm-up, on the rayon pool, whose
+//! thread count `RAYON_NUM_THREADS` sets):
+//!
+//! 1. `svd`: the thin SVD (U, s, V) of the 2F × P trajectory matrix, interleaved u/v rows,
+//!    unseen entries 0, with faer (`Mat::thin_svd`, the call `asfm_factor::linalg::thin_svd`
+//!    makes).
+//! 2. `spectral`: the segment stage's rigidity affinity graph on the default scene (rayspace
+//!    and segment defaults), its largest connected component and that component's share of k;
+//!    asfm's embedding + k-means on it ([`spectral::kmeans_fixed`]).
+//! 3. `rigid`: the true segment of the first solar panel, `asfm_rigid::fit_body` with a fixed
+//!    λrb, no outlier rejection and one round of LM to convergence, from the init `fit_body`
+//!    computes; the init point, cameras and sightings are exported so the peers start there.
+//! 4. `lowrank`: `asfm_factor::low_rank_missing` (damped variable projection) on a planted
+//!    72 × 319 rank-4 matrix with 77 % missing, one restart per start seed.
+//!
+//! Results go to `<out>/asfm.json`; `run.py` reads it and prints the table.
+
+mod lowrank;
+mod rigid;
+mod spectral;
+
+use anyhow::{Context, Result, anyhow, bail};
+use asfm_types::NoProgress;
+use ndarray::{Array1, Array2, Array3};
+use ndarray_npy::write_npy;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Command-line options: `--out DIR` (default `tools/peers/data`), `--runs N` (default 5),
+/// `--only TASK[,TASK]` (svd, spectral, rigid, lowrank).
+struct Options {
+    out: PathBuf,
+    runs: usize,
+    only: Option<Vec<String>>,
+}
+
+fn parse_args() -> Result<Options> {
+    let mut opts = Options {
+        out: PathBuf::from("tools/peers/data"),
+        runs: 5,
+        only: None,
+    };
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--out" => opts.out = PathBuf::from(args.next().context("--out needs a folder")?),
+            "--runs" => {
+                opts.runs = args
+                    .next()
+                    .context("--runs needs a number")?
+                    .parse()
+                    .context("--runs needs a number")?;
+                if opts.runs == 0 {
+                    bail!("--runs must be at least 1");
+                }
+            }
+            "--only" => {
+                opts.only = Some(
+                    args.next()
+                        .context("--only needs task names")?
+                        .split(',')
+                        .map(str::to_owned)
+                        .collect(),
+                )
+            }
+            "-h" | "--help" => {
+                println!(
+                    "asfm-peers [--out DIR] [--runs N] [--only svd,spectral,rigid,lowrank]\n\
+                     Exports the peer-benchmark data to DIR (default tools/peers/data) and\n\
+                     writes asfm's timings to DIR/asfm.json."
+                );
+                std::process::exit(0);
+            }
+            other => bail!("unknown argument `{other}` (see --help)"),
+        }
+    }
+    Ok(opts)
+}
+
+/// Median of a sample (seconds); 0 for an empty one.
+fn median(mut xs: Vec<f64>) -> f64 {
+    if xs.is_empty() {
+        return 0.0;
+    }
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    }
+}
+
+/// Runs `f` once to warm up, then `runs` times; the median wall time in seconds and the last
+/// result.
+fn time_median<T>(runs: usize, mut f: impl FnMut() -> Result<T>) -> Result<(f64, T)> {
+    let mut last = f()?;
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let t = Instant::now();
+        last = f()?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    Ok((median(times), last))
+}
+
+/// The adjusted Rand index of two labelings of the same items (1 = the same partition).
+fn adjusted_rand_index(a: &[usize], b: &[usize]) -> f64 {
+    use std::collections::BTreeMap;
+    let n = a.len();
+    if n < 2 || a.len() != b.len() {
+        return f64::NAN;
+    }
+    let mut table: BTreeMap<(usize, usize), u64> = BTreeMap::new();
+    let mut rows: BTreeMap<usize, u64> = BTreeMap::new();
+    let mut cols: BTreeMap<usize, u64> = BTreeMap::new();
+    for (&x, &y) in a.iter().zip(b) {
+        *table.entry((x, y)).or_default() += 1;
+        *rows.entry(x).or_default() += 1;
+        *cols.entry(y).or_default() += 1;
+    }
+    let c2 = |m: u64| (m * m.saturating_sub(1) / 2) as f64;
+    let index: f64 = table.values().map(|&m| c2(m)).sum();
+    let sa: f64 = rows.values().map(|&m| c2(m)).sum();
+    let sb: f64 = cols.values().map(|&m| c2(m)).sum();
+    let expected = sa * sb / c2(n as u64);
+    let max = 0.5 * (sa + sb);
+    if (max - expected).abs() < f64::EPSILON {
+        return 1.0;
+    }
+    (index - expected) / (max - expected)
+}
+
+/// D'Hondt shares of `k` among components (the segment crate's `dhondt`, copied).
+fn dhondt(k: usize, sizes: &[usize]) -> Vec<usize> {
+    let mut share = vec![1usize; sizes.len()];
+    let mut left = k.saturating_sub(sizes.len());
+    while left > 0 {
+        let best = (0..sizes.len())
+            .filter(|&c| share[c] < sizes[c])
+            .max_by(|&a, &b| {
+                let qa = sizes[a] as f64 / (share[a] + 1) as f64;
+                let qb = sizes[b] as f64 / (share[b] + 1) as f64;
+                qa.total_cmp(&qb).then(b.cmp(&a))
+            });
+        let Some(c) = best else { break };
+        share[c] += 1;
+        left -= 1;
+    }
+    share
+}
+
+fn npy<A, D>(dir: &Path, name: &str, a: &ndarray::ArrayBase<A, D>) -> Result<()>
+where
+    A: ndarray::Data,
+    A::Elem: ndarray_npy::WritableElement,
+    D: ndarray::Dimension,
+{
+    let path = dir.join(name);
+    write_npy(&path, a).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The scene every task reads.
+struct Scene {
+    sim: asfm_sim::Output,
+    rayspace: asfm_types::RaySpace,
+}
+
+fn scene() -> Result<Scene> {
+    let sim = asfm_sim::run(
+        &asfm_sim::Input::default(),
+        &asfm_sim::Params::default(),
+        &NoProgress,
+    )
+    .map_err(|e| anyhow!("{e}"))?;
+    let rayspace = asfm_rayspace::run(
+        &asfm_rayspace::Input {
+            observations: &sim.observations,
+        },
+        &asfm_rayspace::Params::default(),
+        &NoProgress,
+    )
+    .map_err(|e| anyhow!("{e}"))?;
+    Ok(Scene { sim, rayspace })
+}
+
+/// The 2F × P trajectory matrix with interleaved u/v rows and 0 where unseen.
+fn trajectory_matrix(obs: &asfm_types::Observations) -> Array2<f64> {
+    let (f, p) = (obs.frames(), obs.points());
+    let mut w = Array2::<f64>::zeros((2 * f, p));
+    for fi in 0..f {
+        for (pi, uv) in obs.tracks.frame(fi) {
+            w[[2 * fi, pi]] = uv[0];
+            w[[2 * fi + 1, pi]] = uv[1];
+        }
+    }
+    w
+}
+
+fn task_svd(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
+    let w = trajectory_matrix(&scene.sim.observations);
+    npy(dir, "svd_w.npy", &w)?;
+    let m = faer::Mat::<f64>::from_fn(w.nrows(), w.ncols(), |i, j| w[[i, j]]);
+    let (t, svd) = time_median(runs, || {
+        m.thin_svd().map_err(|e| anyhow!("faer SVD: {e:?}"))
+    })?;
+    let mt = m.transpose().to_owned();
+    let (t_tall, _) = time_median(runs, || {
+        mt.thin_svd().map_err(|e| anyhow!("faer SVD: {e:?}"))
+    })?;
+    let (t_values, _) = time_median(runs, || {
+        m.singular_values().map_err(|e| anyhow!("faer SVD: {e:?}"))
+    })?;
+    let s = svd.S().column_vector();
+    let mut sv: Vec<f64> = (0..s.nrows()).map(|i| s[i]).collect();
+    sv.sort_by(|a, b| b.total_cmp(a));
+    npy(dir, "svd_s_asfm.npy", &Array1::from(sv.clone()))?;
+    // reconstruction check of asfm's own factors
+    let (u, v) = (svd.U(), svd.V());
+    let mut err = 0.0f64;
+    for i in 0..w.nrows() {
+        for j in 0..w.ncols() {
+            let mut x = 0.0;
+            for c in 0..s.nrows() {
+                x += u[(i, c)] * s[c] * v[(j, c)];
+            }
+            err = err.max((x - w[[i, j]]).abs());
+        }
+    }
+    let scale = sv.first().copied().unwrap_or(1.0);
+    Ok(json!({
+        "size": format!("{} x {}", w.nrows(), w.ncols()),
+        "asfm_s": t,
+        "what": "faer thin SVD (U, s, V)",
+        "reconstruction_rel": err / scale,
+        "asfm_transposed_s": t_tall,
+        "asfm_values_only_s": t_values,
+    }))
+}
+
+/// The segment stage's spectral problem on its largest affinity component: the component's
+/// graph, its nodes (point indices), its share of k, the seed the stage gives it and the
+/// stage's own labels of those nodes.
+struct SpectralProblem {
+    sub: spectral::Graph,
+    nodes: Vec<usize>,
+    k: usize,
+    seed: u64,
+    component: usize,
+    components: usize,
+    stage_labels: Vec<usize>,
+}
+
+fn spectral_problem(
+    obs: &asfm_types::Observations,
+    rayspace: &asfm_types::RaySpace,
+    params: &asfm_segment::Params,
+) -> Result<SpectralProblem> {
+    let seg = asfm_segment::run(
+        &asfm_segment::Input {
+            observations: obs,
+            rayspace: Some(rayspace),
+        },
+        params,
+        &NoProgress,
+    )
+    .map_err(|e| anyhow!("{e}"))?;
+    let n = obs.points();
+    let main_body: Vec<bool> = (0..n)
+        .map(|p| seg.main_body.is_some() && seg.labels[p] == seg.main_body)
+        .collect();
+    let has_main = main_body.iter().any(|&m| m);
+    let (active, graph) = spectral::rigidity_graph(rayspace, obs.frames(), &main_body, params);
+    let components: Vec<Vec<usize>> = graph
+        .components(&active)
+        .into_iter()
+        .filter(|c| c.len() >= params.min_segment_points.max(1))
+        .collect();
+    let asfm_segment::SegmentCount::Fixed(k_total) = params.k else {
+        bail!("the segment k is not a fixed number");
+    };
+    let sizes: Vec<usize> = components.iter().map(|c| c.len()).collect();
+    let shares = dhondt(k_total.saturating_sub(usize::from(has_main)), &sizes);
+    let (ci, nodes) = components
+        .iter()
+        .enumerate()
+        .max_by_key(|(i, c)| (c.len(), std::cmp::Reverse(*i)))
+        .ok_or_else(|| anyhow!("the affinity graph has no component"))?;
+    let seed = params
+        .seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(ci as u64);
+    Ok(SpectralProblem {
+        sub: graph.induced(nodes),
+        nodes: nodes.clone(),
+        k: shares[ci],
+        seed,
+        component: ci,
+        components: components.len(),
+        stage_labels: nodes
+            .iter()
+            .map(|&p| seg.labels[p].unwrap_or(usize::MAX))
+            .collect(),
+    })
+}
+
+fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
+    let params = asfm_segment::Params::default();
+    let sp = spectral_problem(&scene.sim.observations, &scene.rayspace, &params)?;
+    let (sub, nodes, k, seed, ci) = (&sp.sub, &sp.nodes, sp.k, sp.seed, sp.component);
+    let (t, labels) = time_median(runs, || {
+        spectral::kmeans_fixed(
+            sub,
+            k,
+            params.dense_eigen_max,
+            params.kmeans_restarts,
+            params.kmeans_max_iterations,
+            seed,
+        )
+        .map_err(|e| anyhow!("{e}"))
+    })?;
+    // where the time goes: the eigensolver alone
+    let (t_eigen, _) = time_median(runs, || {
+        spectral::smallest_eigen(sub, k, params.dense_eigen_max, seed).map_err(|e| anyhow!("{e}"))
+    })?;
+    // the well-posed variant: k = the number of true parts among these points
+    let truth_parts: std::collections::BTreeSet<usize> = nodes
+        .iter()
+        .map(|&p| scene.sim.truth.point_part[p])
+        .collect();
+    let k_true = truth_parts.len();
+    let (t_true, labels_true) = time_median(runs, || {
+        spectral::kmeans_fixed(
+            sub,
+            k_true,
+            params.dense_eigen_max,
+            params.kmeans_restarts,
+            params.kmeans_max_iterations,
+            seed,
+        )
+        .map_err(|e| anyhow!("{e}"))
+    })?;
+    // the stage's own labels on these nodes: the copy must reproduce them
+    let ari_stage = adjusted_rand_index(&labels, &sp.stage_labels);
+    let truth: Vec<usize> = nodes
+        .iter()
+        .map(|&p| scene.sim.truth.point_part[p])
+        .collect();
+    let (mut ri, mut rj, mut rw) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..sub.nodes() {
+        let (cols, w) = sub.row(i);
+        for (&j, &x) in cols.iter().zip(w) {
+            ri.push(i as i64);
+            rj.push(j as i64);
+            rw.push(x);
+        }
+    }
+    npy(dir, "spectral_rows.npy", &Array1::from(ri))?;
+    npy(dir, "spectral_cols.npy", &Array1::from(rj))?;
+    npy(dir, "spectral_weights.npy", &Array1::from(rw))?;
+    let as_i64 = |v: &[usize]| Array1::from(v.iter().map(|&x| x as i64).collect::<Vec<_>>());
+    npy(dir, "spectral_labels_asfm.npy", &as_i64(&labels))?;
+    npy(dir, "spectral_labels_truth.npy", &as_i64(&truth))?;
+    npy(dir, "spectral_labels_asfm_ktrue.npy", &as_i64(&labels_true))?;
+    Ok(json!({
+        "k_true": k_true,
+        "asfm_ktrue_s": t_true,
+        "eigen_s": t_eigen,
+        "ari_asfm_ktrue_vs_truth": adjusted_rand_index(&labels_true, &truth),
+        "size": format!("{} nodes, {} edges, k = {k}", sub.nodes(), sub.edge_count()),
+        "nodes": sub.nodes(),
+        "k": k,
+        "asfm_s": t,
+        "what": "embedding (normalized Laplacian, k smallest) + k-means, segment defaults",
+        "ari_copy_vs_stage": ari_stage,
+        "ari_asfm_vs_truth": adjusted_rand_index(&labels, &truth),
+        "component": ci,
+        "components": sp.components,
+    }))
+}
+
+fn task_rigid(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
+    let obs = &scene.sim.observations;
+    let truth = &scene.sim.truth;
+    let part = truth
+        .parts
+        .iter()
+        .position(|p| p.name.contains("panel"))
+        .ok_or_else(|| anyhow!("no part named like a panel in the default satellite"))?;
+    let points: Vec<usize> = (0..obs.points())
+        .filter(|&p| truth.point_part[p] == part)
+        .collect();
+    let segment = part;
+    let base = asfm_rigid::Params::default();
+    // λrb: the value the stage itself ends with on this body (defaults: adaptation and outlier
+    // rounds), so the benchmark problem is the one the last round solves.
+    let full = asfm_rigid::fit_body(
+        obs,
+        &scene.rayspace,
+        segment,
+        &points,
+        false,
+        &base,
+        &NoProgress,
+    )
+    .map_err(|e| anyhow!("{e}"))?;
+    let lambda = full.smoothness_weight;
+    let pre = rigid::prepare(obs, &scene.rayspace, segment, &points, &base)
+        .map_err(|e| anyhow!("{e}"))?;
+    let (reproj0, smooth0, _) =
+        rigid::cost_parts(&pre, &pre.param).ok_or_else(|| anyhow!("init behind a camera"))?;
+    let params = asfm_rigid::Params {
+        smoothness_weight_init: lambda,
+        adapt_smoothness: false,
+        reject_outliers: false,
+        max_rounds: 1,
+        round_iterations: 1000,
+        cost_tolerance: 1e-10,
+        ..base
+    };
+    let cost0 = reproj0 + lambda * smooth0;
+    let (t_init, _) = time_median(runs, || {
+        rigid::prepare(obs, &scene.rayspace, segment, &points, &params).map_err(|e| anyhow!("{e}"))
+    })?;
+    let (t_fit, body) = time_median(runs, || {
+        asfm_rigid::fit_body(
+            obs,
+            &scene.rayspace,
+            segment,
+            &points,
+            false,
+            &params,
+            &NoProgress,
+        )
+        .map_err(|e| anyhow!("{e}"))
+    })?;
+    // check the copied cost on asfm's final parameters
+    let rotations: Vec<_> = body.w_from_body.iter().map(|x| x.rotation).collect();
+    let translations: Vec<_> = body
+        .w_from_body
+        .iter()
+        .map(|x| x.translation.vector)
+        .collect();
+    let final_param = asfm_rigid::problem::BodyParam {
+        origin_in_body: rigid::optimal_origin(&rotations, &translations),
+        rotations,
+        translations,
+        shape: body.shape_in_body.iter().map(|x| x.coords).collect(),
+    };
+    let (r1, s1, _) = rigid::cost_parts(&pre, &final_param)
+        .ok_or_else(|| anyhow!("asfm's final point is behind a camera"))?;
+    let copy_final = r1 + lambda * s1;
+    // export the problem: used points and sightings, renumbered
+    let data = &pre.data;
+    let np = data.points.len();
+    let mut local = vec![usize::MAX; np];
+    let mut used_points = Vec::new();
+    for p in 0..np {
+        if pre.point_active[p] {
+            local[p] = used_points.len();
+            used_points.push(p);
+        }
+    }
+    let (mut of, mut op, mut ouv) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, s) in data.sightings.iter().enumerate() {
+        if pre.sighting_active[k] && pre.point_active[s.point] {
+            of.push(s.frame as i64);
+            op.push(local[s.point] as i64);
+            ouv.extend_from_slice(&s.uv);
+        }
+    }
+    let nf = data.frames.len();
+    let nobs = of.len();
+    let mut cam_r = Array3::<f64>::zeros((nf, 3, 3));
+    let mut cam_c = Array2::<f64>::zeros((nf, 3));
+    let mut cam_k = Array2::<f64>::zeros((nf, 4));
+    let mut rot0 = Array3::<f64>::zeros((nf, 3, 3));
+    let mut t0 = Array2::<f64>::zeros((nf, 3));
+    for f in 0..nf {
+        let c = &data.cams[f];
+        let r = pre.param.rotations[f].to_rotation_matrix().into_inner();
+        for i in 0..3 {
+            for j in 0..3 {
+                cam_r[[f, i, j]] = c.cam_from_w[(i, j)];
+                rot0[[f, i, j]] = r[(i, j)];
+            }
+            cam_c[[f, i]] = c.center_in_w[i];
+            t0[[f, i]] = pre.param.translations[f][i];
+        }
+        cam_k[[f, 0]] = c.fx;
+        cam_k[[f, 1]] = c.fy;
+        cam_k[[f, 2]] = c.cx;
+        cam_k[[f, 3]] = c.cy;
+    }
+    let mut x0 = Array2::<f64>::zeros((used_points.len(), 3));
+    for (i, &p) in used_points.iter().enumerate() {
+        for a in 0..3 {
+            x0[[i, a]] = pre.param.shape[p][a];
+        }
+    }
+    let d0 = pre.param.origin_in_body;
+    npy(dir, "rigid_cam_from_w.npy", &cam_r)?;
+    npy(dir, "rigid_cam_center.npy", &cam_c)?;
+    npy(dir, "rigid_cam_k.npy", &cam_k)?;
+    npy(dir, "rigid_obs_frame.npy", &Array1::from(of))?;
+    npy(dir, "rigid_obs_point.npy", &Array1::from(op))?;
+    npy(
+        dir,
+        "rigid_obs_uv.npy",
+        &Array2::from_shape_vec((nobs, 2), ouv)?,
+    )?;
+    npy(dir, "rigid_init_rot.npy", &rot0)?;
+    npy(dir, "rigid_init_t.npy", &t0)?;
+    npy(dir, "rigid_init_shape.npy", &x0)?;
+    npy(
+        dir,
+        "rigid_init_origin.npy",
+        &Array1::from(vec![d0.x, d0.y, d0.z]),
+    )?;
+    Ok(json!({
+        "size": format!("{nf} frames, {} points, {nobs} sightings, {} unknowns",
+            used_points.len(), 6 * nf + 3 * used_points.len() + 3),
+        "part": truth.parts[part].name,
+        "lambda": lambda,
+        "min_depth": data.min_depth,
+        "init_cost": cost0,
+        "final_cost": body.cost,
+        "copy_final_cost": copy_final,
+        "iterations": body.iterations,
+        "stage_iterations": full.iterations,
+        "residuals": body.residual_count,
+        "asfm_s": (t_fit - t_init).max(0.0),
+        "fit_body_s": t_fit,
+        "init_s": t_init,
+        "what": "Schur LM (fit_body, one round, fixed λ, no rejection) minus its init",
+    }))
+}
+
+fn task_lowrank(dir: &Path, runs: usize) -> Result<Value> {
+    const STARTS: u64 = 8;
+    let m = lowrank::planted(72, 319, 4, 0.77, 1.0);
+    let values = Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| {
+        if m.mask[(i, j)] {
+            m.values[(i, j)]
+        } else {
+            f64::NAN
+        }
+    });
+    npy(dir, "lowrank_m.npy", &values)?;
+    let mut starts = Array3::<f64>::zeros((STARTS as usize, m.nrows(), 4));
+    let mut rms = Vec::new();
+    let mut iters = Vec::new();
+    let mut times = Vec::new();
+    for s in 0..STARTS {
+        let u0 = lowrank::start(m.nrows(), 4, s);
+        for i in 0..m.nrows() {
+            for c in 0..4 {
+                starts[[s as usize, i, c]] = u0[(i, c)];
+            }
+        }
+        let params = asfm_factor::LowRankParams {
+            restarts: 1,
+            seed: s,
+            ..Default::default()
+        };
+        let (t, rep) = time_median(runs.min(3), || {
+            asfm_factor::low_rank_missing(&m, 4, &params).map_err(|e| anyhow!("{e}"))
+        })?;
+        times.push(t);
+        rms.push(rep.best_rms);
+        iters.push(rep.outcomes[0].iterations as i64);
+    }
+    npy(dir, "lowrank_starts.npy", &starts)?;
+    npy(dir, "lowrank_rms_asfm.npy", &Array1::from(rms.clone()))?;
+    npy(dir, "lowrank_iters_asfm.npy", &Array1::from(iters))?;
+    let params = asfm_factor::LowRankParams::default();
+    let missing = 1.0 - m.observed() as f64 / (m.nrows() * m.ncols()) as f64;
+    Ok(json!({
+        "size": format!("{} x {}, rank 4, {:.1} % missing, {STARTS} starts", m.nrows(), m.ncols(), 100.0 * missing),
+        "asfm_s": median(times),
+        "what": "low_rank_missing, one restart per start (time per restart)",
+        "max_iterations": params.max_iterations,
+        "tolerance": params.tolerance,
+        "best_rms": rms.iter().copied().fold(f64::INFINITY, f64::min),
+    }))
+}
+
+fn main() -> Result<()> {
+    let opts = parse_args()?;
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("creating {}", opts.out.display()))?;
+    let wants = |t: &str| opts.only.as_ref().is_none_or(|o| o.iter().any(|x| x == t));
+    let threads = rayon::current_num_threads();
+    eprintln!(
+        "asfm-peers: default scene, {threads} rayon thread(s), {} runs",
+        opts.runs
+    );
+    let t = Instant::now();
+    let sc = scene()?;
+    eprintln!(
+        "asfm-peers: scene and rayspace in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    let mut tasks = serde_json::Map::new();
+    if wants("svd") {
+        tasks.insert("svd".into(), task_svd(&sc, &opts.out, opts.runs)?);
+        eprintln!("asfm-peers: svd done");
+    }
+    if wants("spectral") {
+        tasks.insert("spectral".into(), task_spectral(&sc, &opts.out, opts.runs)?);
+        eprintln!("asfm-peers: spectral done");
+    }
+    if wants("rigid") {
+        tasks.insert("rigid".into(), task_rigid(&sc, &opts.out, opts.runs)?);
+        eprintln!("asfm-peers: rigid done");
+    }
+    if wants("lowrank") {
+        tasks.insert("lowrank".into(), task_lowrank(&opts.out, opts.runs)?);
+        eprintln!("asfm-peers: lowrank done");
+    }
+    let out = json!({
+        "rayon_threads": threads,
+        "faer_parallelism": format!("{:?}", faer::get_global_parallelism()),
+        "runs": opts.runs,
+        "scene": format!("{} frames, {} points", sc.sim.observations.frames(), sc.sim.observations.points()),
+        "tasks": tasks,
+    });
+    let path = opts.out.join("asfm.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&out)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    eprintln!("asfm-peers: wrote {}", path.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ari_is_one_for_relabelled_partitions_and_low_for_unrelated_ones() {
+        assert!((adjusted_rand_index(&[0, 0, 1, 1, 2], &[5, 5, 3, 3, 9]) - 1.0).abs() < 1e-12);
+        let a: Vec<usize> = (0..100).map(|i| i % 2).collect();
+        let b: Vec<usize> = (0..100).map(|i| (i / 2) % 2).collect();
+        assert!(adjusted_rand_index(&a, &b).abs() < 0.05);
+    }
+
+    /// The copied affinity + embedding + k-means must give the segment stage's own labels:
+    /// this fails when the segment crate changes and `spectral.rs` falls behind it.
+    #[test]
+    fn spectral_copy_reproduces_the_segment_stage() {
+        let sim = asfm_sim::Params {
+            frames: 30,
+            points: 400,
+            ..asfm_sim::Params::default()
+        };
+        let scene = asfm_sim::run(&asfm_sim::Input::default(), &sim, &NoProgress).unwrap();
+        let rs = asfm_rayspace::run(
+            &asfm_rayspace::Input {
+                observations: &scene.observations,
+            },
+            &asfm_rayspace::Params::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        let params = asfm_segment::Params {
+            k: asfm_segment::SegmentCount::Fixed(8),
+            ..asfm_segment::Params::default()
+        };
+        let sp = spectral_problem(&scene.observations, &rs, &params).unwrap();
+        assert!(
+            sp.k >= 2 && sp.nodes.len() > 20,
+            "k {} on {} nodes",
+            sp.k,
+            sp.nodes.len()
+        );
+        let labels = spectral::kmeans_fixed(
+            &sp.sub,
+            sp.k,
+            params.dense_eigen_max,
+            params.kmeans_restarts,
+            params.kmeans_max_iterations,
+            sp.seed,
+        )
+        .unwrap();
+        let ari = adjusted_rand_index(&labels, &sp.stage_labels);
+        assert!(
+            (ari - 1.0).abs() < 1e-12,
+            "ARI with the stage's labels {ari}"
+        );
+    }
+
+    /// The copied preparation and cost must be `fit_body`'s: the copied cost of fit_body's
+    /// result equals the cost it reports, and one LM step from fit_body's own start lowers the
+    /// copied initial cost (it starts where the copy says).
+    #[test]
+    fn rigid_copy_matches_fit_body() {
+        let (obs, rs, seg) = asfm_rigid::testing::cube_scene(12, 0.02, 0.5);
+        let points = seg.members(0);
+        let params = asfm_rigid::Params {
+            init_seeds: 200,
+            adapt_smoothness: false,
+            reject_outliers: false,
+            smoothness_weight_init: 10.0,
+            max_rounds: 1,
+            round_iterations: 200,
+            cost_tolerance: 1e-12,
+            ..asfm_rigid::Params::default()
+        };
+        let pre = rigid::prepare(&obs, &rs, 0, &points, &params).unwrap();
+        let (r0, s0, _) = rigid::cost_parts(&pre, &pre.param).unwrap();
+        let cost0 = r0 + 10.0 * s0;
+        let body =
+            asfm_rigid::fit_body(&obs, &rs, 0, &points, false, &params, &NoProgress).unwrap();
+        let rotations: Vec<_> = body.w_from_body.iter().map(|x| x.rotation).collect();
+        let translations: Vec<_> = body
+            .w_from_body
+            .iter()
+            .map(|x| x.translation.vector)
+            .collect();
+        let fin = asfm_rigid::problem::BodyParam {
+            origin_in_body: rigid::optimal_origin(&rotations, &translations),
+            rotations,
+            translations,
+            shape: body.shape_in_body.iter().map(|x| x.coords).collect(),
+        };
+        let (r1, s1, _) = rigid::cost_parts(&pre, &fin).unwrap();
+        let copied = r1 + 10.0 * s1;
+        let rel = (copied - body.cost).abs() / body.cost;
+        assert!(
+            rel < 1e-8,
+            "copied cost {copied} vs fit_body's {}",
+            body.cost
+        );
+        assert!(
+            body.cost < cost0,
+            "final {} not below the copied start {cost0}",
+            body.cost
+        );
+        let one = asfm_rigid::Params {
+            round_iterations: 1,
+            ..params
+        };
+        let step = asfm_rigid::fit_body(&obs, &rs, 0, &points, false, &one, &NoProgress).unwrap();
+        assert!(step.cost < cost0 && step.cost > body.cost * (1.0 - 1e-9));
+    }
+
+    #[test]
+    fn median_of_odd_and_even_samples() {
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+    }
+
+    #[test]
+    fn dhondt_matches_the_segment_crate() {
+        assert_eq!(dhondt(10, &[100, 100]), vec![5, 5]);
+        assert_eq!(dhondt(4, &[300, 100]), vec![3, 1]);
+    }
+
+    #[test]
+    fn trajectory_matrix_interleaves_and_zero_fills() {
+        let mut tracks = asfm_types::TrajectoryMatrix::new(2, 3);
+        tracks.set(1, 2, [4.0, 5.0]);
+        let obs = asfm_types::Observations {
+            times_s: vec![0.0, 1.0],
+            cameras: None,
+            tracks,
+            point_ids: vec![0, 1, 2],
+            source: "test".into(),
+        };
+        let w = trajectory_matrix(&obs);
+        assert_eq!(w.shape(), &[4, 3]);
+        assert_eq!((w[[2, 2]], w[[3, 2]]), (4.0, 5.0));
+        assert_eq!(w.sum(), 9.0);
+    }
+}
