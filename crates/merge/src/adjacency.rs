@@ -160,6 +160,32 @@ pub fn closest_distance(a: &[P3], b: &[P3]) -> f64 {
     best.sqrt()
 }
 
+/// The typical spacing of the bodies' points: the median over every inlier point of the
+/// distance to its nearest neighbour in its own body's shape, units (`None` without any body
+/// of two points or more).
+pub fn point_spacing(bodies: &[&RigidBody]) -> Option<f64> {
+    let mut nearest: Vec<f64> = Vec::new();
+    for body in bodies {
+        let shape = inlier_shape(body);
+        for (i, p) in shape.iter().enumerate() {
+            let d2 = shape
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, q)| (p - q).norm_squared())
+                .fold(f64::INFINITY, f64::min);
+            if d2.is_finite() {
+                nearest.push(d2.sqrt());
+            }
+        }
+    }
+    if nearest.is_empty() {
+        return None;
+    }
+    nearest.sort_by(f64::total_cmp);
+    Some(nearest[nearest.len() / 2])
+}
+
 /// The rotation nearest (Frobenius) to a 3 × 3 matrix: U Vᵀ with the sign of the last singular
 /// vector flipped when needed. `None` for a non-finite or degenerate matrix.
 pub fn nearest_rotation(m: &Matrix3<f64>) -> Option<Rotation3<f64>> {

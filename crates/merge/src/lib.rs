@@ -79,7 +79,7 @@ use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmenta
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 3;
+pub const STAGE_VERSION: u32 = 4;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]
@@ -177,6 +177,13 @@ pub struct Params {
     /// inliers only, so a large segment fitted together with a small segment of another part
     /// rejects the small one's points and still looks rigid.
     pub max_rejected_fraction: f64,
+    /// Two components are tried only when their closest points (over the sampled common
+    /// frames) are at most this many point spacings apart (the spacing: the median distance
+    /// of a point to its nearest neighbour in its own segment). Unitless, > 0; `inf` tries
+    /// every nominated pair as the seed does. Default 4: segments of one part touch (their gap
+    /// is about one spacing), while two panels turned by one drive move as one rigid body
+    /// and would merge by cost alone.
+    pub max_gap_spacings: f64,
     /// Start every union fit from the two sides' fitted motions (and the final refit from
     /// the trial's union) instead of asfm-rigid's scaled-orthographic seeds. Default true:
     /// the question a trial asks is "does b move with a?", and a start at a's (or b's)
@@ -201,6 +208,7 @@ impl Default for Params {
             merge_cost: MergeCost::Normalized,
             max_rejected_fraction: 0.1,
             warm_start: true,
+            max_gap_spacings: 4.0,
             rigid: RigidParams::default(),
             trial_rigid: trial_rigid_default(),
         }
@@ -223,6 +231,15 @@ impl Params {
                 format!(
                     "must be a fraction in [0, 1], is {}",
                     self.max_rejected_fraction
+                ),
+            ));
+        }
+        if !(self.max_gap_spacings > 0.0) {
+            return Err(bad(
+                "max_gap_spacings",
+                format!(
+                    "must be > 0 (inf to try every pair), is {}",
+                    self.max_gap_spacings
                 ),
             ));
         }

@@ -1,7 +1,7 @@
 //! The merge loop: nominate pairs from the adjacency matrices, fit their unions, merge the
 //! ones that stay rigid, repeat until nothing merges.
 
-use crate::adjacency::{MATRIX_NAMES, adjacency};
+use crate::adjacency::{MATRIX_NAMES, adjacency, point_spacing};
 use crate::fitter::{Effort, Fitter};
 use crate::{Error, MergeCost, Params};
 use asfm_types::{
@@ -183,6 +183,9 @@ pub fn merge_with(
     // Pairs already tried and not merged, keyed by the segments of both sides: a pair is tried
     // again only when one side has changed.
     let mut tried: BTreeSet<(Vec<usize>, Vec<usize>)> = BTreeSet::new();
+    let initial_bodies: Vec<&RigidBody> = comps.iter().map(|c| &c.body).collect();
+    let max_gap = point_spacing(&initial_bodies)
+        .map_or(f64::INFINITY, |spacing| params.max_gap_spacings * spacing);
     let mut rounds_run = 0;
     for round in 0..params.max_rounds {
         rounds_run = round + 1;
@@ -194,6 +197,11 @@ pub fn merge_with(
         for a in 0..comps.len() {
             for m in 0..MATRIX_NAMES.len() {
                 for b in adj.nearest(a, m, params.nearest_per_matrix) {
+                    // Only touching components can be one part: two panels turned by one
+                    // drive move as one rigid body, yet they are two links.
+                    if adj.get(a, b).is_none_or(|pair| pair.min_distance > max_gap) {
+                        continue;
+                    }
                     let key = (a.min(b), a.max(b));
                     nominated
                         .entry(key)
