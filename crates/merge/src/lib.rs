@@ -79,7 +79,7 @@ use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmenta
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 4;
+pub const STAGE_VERSION: u32 = 5;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]
@@ -98,16 +98,18 @@ fn trial_rigid_default() -> RigidParams {
 
 /// The reduced-effort rigid parameters of the merge trials: asfm-rigid's defaults with 500
 /// instead of 5 000 initialization seeds (used only when a warm start is off or fails), at
-/// most 3 instead of 20 rounds of 30 instead of 100 Levenberg-Marquardt iterations, and a
+/// most 5 instead of 20 rounds of 30 instead of 100 Levenberg-Marquardt iterations, and a
 /// relative cost tolerance of 10⁻⁶ instead of 10⁻⁹ (λrb adaptation and outlier rejection
 /// unchanged). A union that is one rigid body converges from the warm start in 15-50
-/// iterations; one that is not still costs many times the threshold after 90, and
-/// otherwise it spent up to 500 iterations (6 s) getting there (docs/method/merge.md).
+/// iterations; one that is not used to spend up to 500 iterations (6-37 s) proving it. The
+/// rounds matter more than their length: with 3 rounds a sparse scene (800 points, 50
+/// frames) left a panel in two pieces, because the λrb adaptation and the outlier decisions
+/// of the later rounds are what let a true union's rejected sightings back in.
 #[cfg(feature = "rigid")]
 pub fn trial_rigid_default() -> RigidParams {
     RigidParams {
         init_seeds: 500,
-        max_rounds: 3,
+        max_rounds: 5,
         round_iterations: 30,
         cost_tolerance: 1e-6,
         ..RigidParams::default()
