@@ -1,0 +1,73 @@
+//! The whole pipeline through the real binary on a reduced nominal satellite, checked against
+//! the truth (issue 11: "an end-to-end CLI test on a reduced scene that checks the metrics
+//! against stated tolerances").
+//!
+//! The scene: 800 points, 50 frames of the NMC at θ = 0, seed 1, `segment.k = 12` (22 segments
+//! over-split a scene of 800 points into pieces too small to fit). Measured on it
+//! (release, 7 s): misclassification 0.057, 6 / 6 parts, 5 / 5 joints, tree correct,
+//! E3D 0.0047, Eâ 0.11°, EJ 0.0022, Eφrange 0.11°, Pgc 0.996. The tolerances are the issue's
+//! thresholds for the full scene, except misclassification (≤ 8 % instead of 5 %: with 40 %
+//! of the points the main body's stationary test has less to go on).
+
+use std::process::Command;
+
+#[test]
+fn reduced_nominal_satellite_is_recovered_within_tolerances() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let out = dir.path().join("run");
+    let status = Command::new(env!("CARGO_BIN_EXE_asfm"))
+        .args(["run", "-q", "--out"])
+        .arg(&out)
+        .args([
+            "--set",
+            "sim.points=800",
+            "--set",
+            "sim.frames=50",
+            "--set",
+            "segment.k=12",
+        ])
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("the asfm binary runs");
+    assert!(
+        status.status.success(),
+        "asfm run failed:\n{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let text = std::fs::read_to_string(out.join("evaluation.json")).expect("evaluation.json");
+    let e: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    let metric = |table: &str, key: &str| -> f64 {
+        e[table][key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("evaluation.json has no {table}.{key}:\n{text}"))
+    };
+    let checks: [(&str, &str, f64, bool); 10] = [
+        // (table, key, bound, true = upper bound)
+        ("segmentation", "misclassification", 0.08, true),
+        ("reconstruction", "e3d", 0.02, true),
+        ("joints", "axis_error_deg", 2.0, true),
+        ("joints", "location_error", 0.1, true),
+        ("joints", "angle_range_error_deg", 2.0, true),
+        ("workspace", "pgc", 0.95, false),
+        ("chain", "tree_correct", 1.0, false),
+        ("segmentation", "parts_found", 6.0, true),
+        ("segmentation", "parts_found", 6.0, false),
+        ("chain", "joints_matched", 5.0, false),
+    ];
+    let failures: Vec<String> = checks
+        .iter()
+        .filter_map(|&(table, key, bound, upper)| {
+            let v = metric(table, key);
+            let ok = if upper { v <= bound } else { v >= bound };
+            (!ok).then(|| {
+                format!(
+                    "{table}.{key} = {v} (must be {} {bound})",
+                    if upper { "≤" } else { "≥" }
+                )
+            })
+        })
+        .collect();
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert_eq!(metric("segmentation", "parts_truth"), 6.0);
+    assert_eq!(metric("chain", "joints_truth"), 5.0);
+}
