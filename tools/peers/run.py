@@ -494,11 +494,12 @@ def task_rigid(data, runs, info, threads, scipy_fd):
         out.append(dict(peer="Ceres, own time (total − Python callback evaluation)", peer_s=own,
                         agreement=f"linear solver {summary.linear_solver_time_in_seconds * 1e3:.0f} ms of it",
                         ok=rel <= 1e-6, target=1.0))
-    notes = [f"rigid: init cost here {c0:.10e} vs asfm's copy {info['init_cost']:.10e} (rel {init_rel:.1e});"
+    notes = [f"rigid: init cost here {c0:.10e} vs asfm's PreparedBody::cost {info['init_cost']:.10e} (rel {init_rel:.1e});"
              f" analytic vs central-difference Jacobian: {jac_err:.1e};"
-             f" asfm's final cost re-evaluated by the copied cost: rel "
-             f"{abs(info['copy_final_cost'] - target) / target:.1e}; asfm {info['iterations']} LM iterations,"
-             f" fit_body {info['fit_body_s'] * 1e3:.1f} ms of which init {info['init_s'] * 1e3:.1f} ms"]
+             f" PreparedBody::cost of asfm's final state vs the cost fit reports: rel "
+             f"{abs(info['state_final_cost'] - target) / target:.1e}; asfm {info['iterations']} LM iterations;"
+             f" fit_body with the same parameters {info['fit_body_s'] * 1e3:.1f} ms, its prepare_body (init)"
+             f" {info['init_s'] * 1e3:.1f} ms"]
     return out, notes
 
 
@@ -629,8 +630,8 @@ def main():
         elif name == "spectral":
             got, more = task_spectral(args.data, args.runs, info)
             notes.extend(f"spectral: {m}" for m in more)
-            notes.append(f"spectral: asfm's copy of the segment step vs the stage's own labels: "
-                         f"ARI {info['ari_copy_vs_stage']:.3f}; component {info['component']} of "
+            notes.append(f"spectral: asfm_segment::split_component vs the stage's own labels: "
+                         f"ARI {info['ari_component_vs_stage']:.3f}; component {info['component']} of "
                          f"{info['components']}; of asfm's {info['asfm_s'] * 1e3:.0f} ms (k = {info['k']}) the eigensolver "
                          f"(Chebyshev-filtered subspace iteration) takes {info.get('eigen_s', float('nan')) * 1e3:.0f} ms,"
                          f" linfa k-means (10 restarts) the rest")

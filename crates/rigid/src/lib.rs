@@ -58,6 +58,14 @@
 //!   updated by a left perturbation `R ← exp([δ]×) R`. A dense KKT solve of the same step
 //!   ([`LinearSolver::Dense`]) is kept for comparison.
 //!
+//! ## One body, step by step
+//! [`fit_body`] and [`fit_body_from`] are [`prepare_body`] (data, init, cheirality depth,
+//! unusable sightings, recentring, first λrb) followed by [`PreparedBody::fit`] (the rounds).
+//! A [`PreparedBody`] also evaluates the cost of any state ([`PreparedBody::cost`]) and runs the
+//! rounds from a given state ([`PreparedBody::fit_from`], which returns the final state with
+//! the smoothness reference point `origin_in_body` the artifact does not record); the peer
+//! benchmarks (`tools/peers`) export its start and time its LM against SciPy and Ceres.
+//!
 //! ## Degenerate segments
 //! Seen in a single frame, or with fewer than `min_points` (default 3) points seen at least
 //! twice: [`Error::Degenerate`] from [`fit_body`], a listed failure in [`run`]. Coplanar points
@@ -627,6 +635,32 @@ pub fn fit_body_from(
     params: &Params,
     progress: &dyn Progress,
 ) -> Result<RigidBody, Error> {
+    prepare_body(
+        observations,
+        rayspace,
+        segment,
+        points,
+        fixed_in_world,
+        starts,
+        params,
+    )?
+    .fit(progress)
+}
+
+/// The start of [`fit_body_from`] (and so of [`fit_body`]): the body's data, the init (the
+/// warm `starts` or the scaled-orthographic seeds; for a body fixed in w the rayspace
+/// positions), the cheirality depth, the sightings unusable at the start, the recentring and,
+/// when [`Params::adapt_smoothness`] is on, the first λrb. [`PreparedBody::fit`] then runs the
+/// Levenberg-Marquardt rounds; `prepare_body(..)?.fit(progress)` is `fit_body_from(..)`.
+pub fn prepare_body(
+    observations: &Observations,
+    rayspace: &RaySpace,
+    segment: SegmentIdx,
+    points: &[PointIdx],
+    fixed_in_world: bool,
+    starts: &[&RigidBody],
+    params: &Params,
+) -> Result<PreparedBody, Error> {
     params.validate()?;
     if rayspace.points.len() != observations.points() {
         return Err(Error::InvalidInput {
@@ -743,63 +777,246 @@ pub fn fit_body_from(
     if params.adapt_smoothness && !fixed_in_world {
         adapt_lambda(&mut pb, &param, params);
     }
-    let trace = CostTrace::default();
-    let mut iterations = 0u64;
-    let mut range_limit = None;
-    progress.start(
-        &format!("rigid: segment {segment}"),
-        params.max_rounds as u64,
-    );
-    for round in 0..params.max_rounds {
-        let solver = LevenbergMarquardt::new(params.linear_solver, params.cost_tolerance);
-        let start = param.clone();
-        let res = Executor::new(pb, solver)
-            .configure(|s| s.param(start).max_iters(params.round_iterations))
-            .add_observer(trace.clone(), ObserverMode::Always)
-            .run()
-            .map_err(|e| Error::Numerical {
-                reason: format!("segment {segment}, round {round}: {e}"),
-            })?;
-        let mut state = res.state;
-        iterations += state.get_iter();
-        let converged = res.solver.converged();
-        pb = res.problem.problem.ok_or_else(|| Error::Numerical {
-            reason: "the executor lost the problem".into(),
-        })?;
-        param = state
-            .take_best_param()
-            .or_else(|| state.take_param())
-            .ok_or_else(|| Error::Numerical {
-                reason: "the executor returned no parameters".into(),
-            })?;
-        if let Ok(mut t) = trace.0.lock() {
-            if let Some((it, c)) = t.last() {
-                progress.message(&format!(
-                    "segment {segment}: round {round}, iteration {it}, cost {c:.4e}"
-                ));
-            }
-            t.clear();
+    Ok(PreparedBody {
+        sighting_active: pb.sighting_active,
+        sighting_usable: pb.sighting_usable,
+        point_active: pb.point_active,
+        lambda: pb.lambda,
+        data,
+        initial: param,
+        segment,
+        params: params.clone(),
+    })
+}
+
+/// One body's problem set up by [`prepare_body`]: the data (cameras, sightings, the
+/// cheirality depth), which sightings and points take part, λrb and the initial state. It
+/// evaluates the cost of any state ([`PreparedBody::cost`]) and runs the stage's
+/// Levenberg-Marquardt rounds from the initial state or a given one.
+#[derive(Debug, Clone)]
+pub struct PreparedBody {
+    data: BodyData,
+    initial: BodyParam,
+    sighting_active: Vec<bool>,
+    sighting_usable: Vec<bool>,
+    point_active: Vec<bool>,
+    lambda: f64,
+    segment: SegmentIdx,
+    params: Params,
+}
+
+/// One sighting of a [`PreparedBody`], in its local numbering.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodySighting {
+    /// Local frame: an index into [`PreparedBody::frames`].
+    pub frame: usize,
+    /// Local point: an index into [`PreparedBody::points`].
+    pub point: usize,
+    /// The pixel.
+    pub uv: [f64; 2],
+    /// Whether it takes part in the cost (usable at the start and its point used).
+    pub used: bool,
+}
+
+impl PreparedBody {
+    /// The global frames the body is seen in, increasing (the local frames of a state).
+    pub fn frames(&self) -> &[FrameIdx] {
+        &self.data.frames
+    }
+
+    /// The body's points (trajectory-matrix columns), increasing (the local points).
+    pub fn points(&self) -> &[PointIdx] {
+        &self.data.points
+    }
+
+    /// Per local point: used (seen in two frames or more and initialized).
+    pub fn point_used(&self) -> &[bool] {
+        &self.point_active
+    }
+
+    /// Every sighting, sorted by (point, frame).
+    pub fn sightings(&self) -> Vec<BodySighting> {
+        self.data
+            .sightings
+            .iter()
+            .enumerate()
+            .map(|(k, s)| BodySighting {
+                frame: s.frame,
+                point: s.point,
+                uv: s.uv,
+                used: self.sighting_active[k] && self.point_active[s.point],
+            })
+            .collect()
+    }
+
+    /// A point nearer a camera than this along its axis counts as behind it, model units
+    /// (5 % of the median depth at the init).
+    pub fn min_depth(&self) -> f64 {
+        self.data.min_depth
+    }
+
+    /// Whether the body is fixed in w (identity poses, only the shape is fitted).
+    pub fn fixed_in_world(&self) -> bool {
+        self.data.fixed_in_world
+    }
+
+    /// λrb at the start (after the first adaptation when that is on).
+    pub fn smoothness_weight(&self) -> f64 {
+        self.lambda
+    }
+
+    /// The state the Levenberg-Marquardt starts from.
+    pub fn initial(&self) -> &BodyParam {
+        &self.initial
+    }
+
+    /// The total cost of `state` with the start's sightings, points and λrb:
+    /// `Σ ‖e‖² + λrb · smoothness` (no smoothness for a body fixed in w), pixels²; infinite
+    /// when a used sighting is behind its camera. Fails when `state` has the wrong sizes.
+    pub fn cost(&self, state: &BodyParam) -> Result<f64, Error> {
+        self.check_state(state)?;
+        Ok(self.problem().cost(state))
+    }
+
+    /// Runs the rounds of [`fit_body`] from [`PreparedBody::initial`]: the same result as
+    /// [`fit_body_from`] with the same arguments.
+    pub fn fit(&self, progress: &dyn Progress) -> Result<RigidBody, Error> {
+        self.fit_rounds(self.initial.clone(), progress)
+            .map(|(body, _)| body)
+    }
+
+    /// Runs the rounds of [`fit_body`] (λrb adaptation, outlier rejection and the
+    /// Levenberg-Marquardt per the parameters) from `start` instead of the init, with the
+    /// prepared sightings, points, cheirality depth and λrb. The first rotation stays pinned
+    /// to `start`'s and the centroid of the used points where `start` has it. Returns the body
+    /// and its final state (which holds the smoothness reference point `origin_in_body` the
+    /// artifact does not record).
+    pub fn fit_from(
+        &self,
+        start: &BodyParam,
+        progress: &dyn Progress,
+    ) -> Result<(RigidBody, BodyParam), Error> {
+        self.check_state(start)?;
+        if !self.problem().cost(start).is_finite() {
+            return Err(Error::InvalidInput {
+                problem: format!(
+                    "segment {}: the start puts a used sighting behind its camera",
+                    self.segment
+                ),
+            });
         }
-        progress.advance(1);
-        let mut changed = false;
-        if params.adapt_smoothness && !fixed_in_world {
-            changed |= adapt_lambda(&mut pb, &param, params);
-        }
-        if params.reject_outliers {
-            changed |= reject(
-                &mut pb,
-                &mut param,
-                params,
-                params.min_points,
-                &mut range_limit,
-            ) > 0;
-        }
-        if !changed && converged {
-            break;
+        self.fit_rounds(start.clone(), progress)
+    }
+
+    fn problem(&self) -> BodyProblem<'_> {
+        BodyProblem {
+            data: &self.data,
+            sighting_active: self.sighting_active.clone(),
+            sighting_usable: self.sighting_usable.clone(),
+            point_active: self.point_active.clone(),
+            lambda: self.lambda,
         }
     }
-    progress.finish();
-    finish_body(&pb, &param, segment, iterations)
+
+    fn check_state(&self, state: &BodyParam) -> Result<(), Error> {
+        let (nf, np) = (self.data.frames.len(), self.data.points.len());
+        let finite = state
+            .rotations
+            .iter()
+            .all(|q| q.coords.iter().all(|v| v.is_finite()))
+            && state
+                .translations
+                .iter()
+                .all(|t| t.iter().all(|v| v.is_finite()))
+            && state.shape.iter().all(|x| x.iter().all(|v| v.is_finite()))
+            && state.origin_in_body.iter().all(|v| v.is_finite());
+        if state.rotations.len() != nf
+            || state.translations.len() != nf
+            || state.shape.len() != np
+            || !finite
+        {
+            return Err(Error::InvalidInput {
+                problem: format!(
+                    "segment {}: a state needs {nf} finite poses and {np} finite points, has \
+                     {} rotations, {} translations, {} points",
+                    self.segment,
+                    state.rotations.len(),
+                    state.translations.len(),
+                    state.shape.len()
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    fn fit_rounds(
+        &self,
+        mut param: BodyParam,
+        progress: &dyn Progress,
+    ) -> Result<(RigidBody, BodyParam), Error> {
+        let params = &self.params;
+        let segment = self.segment;
+        let fixed_in_world = self.data.fixed_in_world;
+        let mut pb = self.problem();
+        let trace = CostTrace::default();
+        let mut iterations = 0u64;
+        let mut range_limit = None;
+        progress.start(
+            &format!("rigid: segment {segment}"),
+            params.max_rounds as u64,
+        );
+        for round in 0..params.max_rounds {
+            let solver = LevenbergMarquardt::new(params.linear_solver, params.cost_tolerance);
+            let start = param.clone();
+            let res = Executor::new(pb, solver)
+                .configure(|s| s.param(start).max_iters(params.round_iterations))
+                .add_observer(trace.clone(), ObserverMode::Always)
+                .run()
+                .map_err(|e| Error::Numerical {
+                    reason: format!("segment {segment}, round {round}: {e}"),
+                })?;
+            let mut state = res.state;
+            iterations += state.get_iter();
+            let converged = res.solver.converged();
+            pb = res.problem.problem.ok_or_else(|| Error::Numerical {
+                reason: "the executor lost the problem".into(),
+            })?;
+            param = state
+                .take_best_param()
+                .or_else(|| state.take_param())
+                .ok_or_else(|| Error::Numerical {
+                    reason: "the executor returned no parameters".into(),
+                })?;
+            if let Ok(mut t) = trace.0.lock() {
+                if let Some((it, c)) = t.last() {
+                    progress.message(&format!(
+                        "segment {segment}: round {round}, iteration {it}, cost {c:.4e}"
+                    ));
+                }
+                t.clear();
+            }
+            progress.advance(1);
+            let mut changed = false;
+            if params.adapt_smoothness && !fixed_in_world {
+                changed |= adapt_lambda(&mut pb, &param, params);
+            }
+            if params.reject_outliers {
+                changed |= reject(
+                    &mut pb,
+                    &mut param,
+                    params,
+                    params.min_points,
+                    &mut range_limit,
+                ) > 0;
+            }
+            if !changed && converged {
+                break;
+            }
+        }
+        progress.finish();
+        let body = finish_body(&pb, &param, segment, iterations)?;
+        Ok((body, param))
+    }
 }
 
 /// Assembles the artifact entry from the final state.
@@ -877,3 +1094,91 @@ fn finish_body(
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod prepared_tests {
+    use super::*;
+
+    fn small_params() -> Params {
+        Params {
+            init_seeds: 200,
+            ..Params::default()
+        }
+    }
+
+    /// `prepare_body` + `fit` is `fit_body` (adaptation and outlier rounds on), and the cost
+    /// of the final state is the cost the body reports.
+    #[test]
+    fn prepared_fit_is_fit_body() {
+        let (obs, rs, seg) = testing::cube_scene(12, 0.02, 0.5);
+        let points = seg.members(0);
+        let params = small_params();
+        let pre = prepare_body(&obs, &rs, 0, &points, false, &[], &params).unwrap();
+        assert_eq!(pre.points(), &points[..]);
+        assert_eq!(pre.frames().len(), 12);
+        assert!(pre.min_depth() > 0.0 && !pre.fixed_in_world());
+        let body = pre.fit(&asfm_types::NoProgress).unwrap();
+        let direct = fit_body(
+            &obs,
+            &rs,
+            0,
+            &points,
+            false,
+            &params,
+            &asfm_types::NoProgress,
+        )
+        .unwrap();
+        // bit-exact, NaN RMS of a point without sightings included
+        assert_eq!(format!("{body:?}"), format!("{direct:?}"));
+        let fixed = Params {
+            adapt_smoothness: false,
+            reject_outliers: false,
+            ..params
+        };
+        let pre = prepare_body(&obs, &rs, 0, &points, false, &[], &fixed).unwrap();
+        assert_eq!(pre.smoothness_weight(), fixed.smoothness_weight_init);
+        let (body, state) = pre
+            .fit_from(pre.initial(), &asfm_types::NoProgress)
+            .unwrap();
+        let cost = pre.cost(&state).unwrap();
+        assert!(
+            (cost - body.cost).abs() <= 1e-12 * body.cost,
+            "{cost} vs {}",
+            body.cost
+        );
+        assert!(pre.cost(pre.initial()).unwrap() > body.cost);
+        let used = pre.sightings().iter().filter(|s| s.used).count();
+        assert_eq!(2 * used + 6 * 11, body.residual_count);
+    }
+
+    /// From a start other than the init (the init with the shape scaled about its centroid,
+    /// which no longer fits the pixels), the LM comes back to the same minimum.
+    #[test]
+    fn fit_from_another_start_reaches_the_same_minimum() {
+        let (obs, rs, seg) = testing::cube_scene(12, 0.02, 0.5);
+        let points = seg.members(0);
+        let params = Params {
+            adapt_smoothness: false,
+            reject_outliers: false,
+            round_iterations: 500,
+            ..small_params()
+        };
+        let pre = prepare_body(&obs, &rs, 0, &points, false, &[], &params).unwrap();
+        let (from_init, _) = pre
+            .fit_from(pre.initial(), &asfm_types::NoProgress)
+            .unwrap();
+        let mut start = pre.initial().clone();
+        for x in &mut start.shape {
+            *x *= 0.9;
+        }
+        let c0 = pre.cost(&start).unwrap();
+        assert!(c0 > pre.cost(pre.initial()).unwrap());
+        let (body, _) = pre.fit_from(&start, &asfm_types::NoProgress).unwrap();
+        let rel = (body.cost - from_init.cost).abs() / from_init.cost;
+        assert!(rel < 1e-6, "{} vs {}", body.cost, from_init.cost);
+        let mut short = start.clone();
+        short.shape.pop();
+        assert!(matches!(pre.cost(&short), Err(Error::InvalidInput { .. })));
+        assert!(pre.fit_from(&short, &asfm_types::NoProgress).is_err());
+    }
+}

@@ -48,8 +48,7 @@ impl Graph {
     }
 
     /// Number of undirected edges.
-    #[cfg(test)]
-    pub fn edges(&self) -> usize {
+    pub fn edge_count(&self) -> usize {
         self.cols.len() / 2
     }
 
@@ -146,14 +145,14 @@ mod tests {
             vec![(5, 1.0)], // self loop dropped
         ];
         let g = Graph::from_edge_lists(&lists);
-        assert_eq!(g.edges(), 3);
+        assert_eq!(g.edge_count(), 3);
         assert_eq!(g.row(1).0, &[0, 2]);
         assert_eq!(g.degree(1), 1.5);
         let comps = g.components(&[0, 1, 2, 3, 4, 5]);
         assert_eq!(comps, vec![vec![0, 1, 2], vec![3, 4], vec![5]]);
         let sub = g.induced(&[1, 2, 3]);
         assert_eq!(sub.nodes(), 3);
-        assert_eq!(sub.edges(), 1);
+        assert_eq!(sub.edge_count(), 1);
         assert_eq!(sub.row(0).0, &[1]);
         assert_eq!(g.components(&[0, 2]), vec![vec![0], vec![2]]);
     }

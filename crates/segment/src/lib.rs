@@ -43,6 +43,13 @@
 //!   The tracks are centred per row and lifted by a constant row, so that the image offset
 //!   shared by all tracks is not a direction common to every body's subspace.
 //!
+//! **The steps, public**: [`run`] is [`affinity_graph`] (main body and the sparse affinity
+//! graph, an [`AffinityGraph`]) followed by [`spectral_labels`] (its [`Component`]s with their
+//! shares of `k` and seeds from [`AffinityGraph::components`], each split by
+//! [`split_component`]); [`spectral_embedding`] gives the eigenpairs one split clusters and
+//! [`AffinityGraph::edges_within`] a component's affinity matrix. The peer benchmarks
+//! (`tools/peers`) hand that matrix to scikit-learn and time [`split_component`] on it.
+//!
 //! **Determinism**: all randomness comes from [`Params::seed`] (ChaCha8 for the eigensolver
 //! start, Xoshiro256+ for linfa's k-means, salted per component); the affinity rows run on
 //! rayon and are collected in order; eigensolvers run sequentially. The labels are the same
@@ -115,8 +122,265 @@ pub enum Error {
     },
 }
 
-/// Runs the segment stage.
+/// Runs the segment stage: [`affinity_graph`] (main body and affinity graph), then
+/// [`spectral_labels`] (components, their shares of `k`, the spectral split of each).
 pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Result<Output, Error> {
+    let affinity = checked_affinity(input, params)?;
+    progress.start("segment", 3);
+    let graph = build_affinity_graph(input, params, affinity)?;
+    progress.advance(1);
+    let labels = spectral_labels(&graph, params)?;
+    progress.advance(2);
+    progress.finish();
+    let has_main = graph.has_main_body();
+    let method_name = match params.method {
+        Method::Kmeans => "spectral_kmeans",
+        Method::RecursiveNcut => "recursive_ncut",
+    };
+    let affinity_name = match affinity {
+        AffinityKind::Rigidity | AffinityKind::Auto => "rigidity",
+        AffinityKind::RangeVelocity => "range_velocity",
+        AffinityKind::Lsa => "lsa",
+    };
+    let k_name = match params.k {
+        SegmentCount::Fixed(k) => k.to_string(),
+        SegmentCount::Auto(_) => "auto".into(),
+    };
+    Ok(Segmentation {
+        segments: labels.iter().flatten().max().map_or(0, |m| m + 1),
+        labels,
+        main_body: has_main.then_some(0),
+        method: format!("{method_name}:{affinity_name} k={k_name}"),
+    })
+}
+
+/// The affinity graph the stage clusters (steps 1-2 of [`run`]): which points are the main
+/// body, which are *active* (not main body, usable, seen often enough for the affinity) and
+/// the sparse weighted graph over all points (edges only between active points).
+///
+/// Built by [`affinity_graph`]; [`spectral_labels`] turns it into the stage's labels, and
+/// [`AffinityGraph::components`] with [`split_component`] exposes the per-component spectral
+/// problems (what the peer benchmarks of `tools/peers` hand to scikit-learn).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AffinityGraph {
+    main_body: Vec<bool>,
+    active: Vec<usize>,
+    graph: graph::Graph,
+    affinity: AffinityKind,
+}
+
+impl AffinityGraph {
+    /// Number of points (trajectory-matrix columns); the graph's nodes are `0..points()`.
+    pub fn points(&self) -> usize {
+        self.graph.nodes()
+    }
+
+    /// Per point: in the main body (label 0 of the stage's output).
+    pub fn main_body(&self) -> &[bool] {
+        &self.main_body
+    }
+
+    /// Whether any point is in the main body.
+    pub fn has_main_body(&self) -> bool {
+        self.main_body.iter().any(|&m| m)
+    }
+
+    /// The points the spectral step labels (increasing); the others stay unlabeled unless
+    /// they are the main body.
+    pub fn active(&self) -> &[usize] {
+        &self.active
+    }
+
+    /// The affinity the graph was built with ([`AffinityKind::Auto`] resolved).
+    pub fn affinity(&self) -> AffinityKind {
+        self.affinity
+    }
+
+    /// Number of undirected edges.
+    pub fn edge_count(&self) -> usize {
+        self.graph.edge_count()
+    }
+
+    /// The neighbours of point `p` (increasing) and the edge weights in `(0, 1]`; `None` when
+    /// `p` is not a point of the graph.
+    pub fn neighbours(&self, p: usize) -> Option<(&[usize], &[f64])> {
+        (p < self.points()).then(|| self.graph.row(p))
+    }
+
+    /// The edges among `nodes` (increasing point indices) as `(i, j, w)` triplets renumbered
+    /// to positions in `nodes`, both directions, row-major order: the sparse symmetric
+    /// affinity matrix of that subgraph (a dense matrix is `a[i][j] = w`, 0 elsewhere).
+    pub fn edges_within(&self, nodes: &[usize]) -> Result<Vec<(usize, usize, f64)>, Error> {
+        let sub = self.induced(nodes)?;
+        let mut out = Vec::with_capacity(2 * sub.edge_count());
+        for i in 0..sub.nodes() {
+            let (cols, w) = sub.row(i);
+            out.extend(cols.iter().zip(w).map(|(&j, &x)| (i, j, x)));
+        }
+        Ok(out)
+    }
+
+    /// The connected components of the active points that the stage splits (those with at
+    /// least [`Params::min_segment_points`] points, ordered by their smallest point), each with
+    /// its share of [`Params::k`] (the main body counts as one segment; the rest is shared in
+    /// proportion to the component sizes, D'Hondt, at least one each) and the seed the stage
+    /// gives it (from [`Params::seed`] and the component's position).
+    pub fn components(&self, params: &Params) -> Vec<Component> {
+        let components: Vec<Vec<usize>> = self
+            .graph
+            .components(&self.active)
+            .into_iter()
+            .filter(|c| c.len() >= params.min_segment_points.max(1))
+            .collect();
+        let shares: Vec<SegmentCount> = match params.k {
+            SegmentCount::Fixed(k) => {
+                let rest = k.saturating_sub(usize::from(self.has_main_body()));
+                let sizes: Vec<usize> = components.iter().map(|c| c.len()).collect();
+                dhondt(rest, &sizes)
+                    .into_iter()
+                    .map(SegmentCount::Fixed)
+                    .collect()
+            }
+            SegmentCount::Auto(a) => vec![SegmentCount::Auto(a); components.len()],
+        };
+        components
+            .into_iter()
+            .zip(shares)
+            .enumerate()
+            .map(|(c, (points, k))| Component {
+                points,
+                k,
+                seed: params
+                    .seed
+                    .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    .wrapping_add(c as u64),
+            })
+            .collect()
+    }
+
+    /// The subgraph induced by `nodes`, which must increase and be points of the graph.
+    fn induced(&self, nodes: &[usize]) -> Result<graph::Graph, Error> {
+        if !nodes.windows(2).all(|w| w[0] < w[1]) {
+            return Err(Error::InvalidInput {
+                what: "the nodes of a subgraph must increase".into(),
+            });
+        }
+        if let Some(&p) = nodes.last()
+            && p >= self.points()
+        {
+            return Err(Error::InvalidInput {
+                what: format!("node {p} is not one of the {} points", self.points()),
+            });
+        }
+        Ok(self.graph.induced(nodes))
+    }
+}
+
+/// One connected component of an [`AffinityGraph`] as the stage splits it (see
+/// [`AffinityGraph::components`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Component {
+    /// Its points, increasing.
+    pub points: Vec<usize>,
+    /// How many segments to split it into: its share of `k`, or `auto` (eigengap up to
+    /// [`Params::k_max`]; for recursive cuts the Ncut threshold [`Params::ncut_max`]).
+    pub k: SegmentCount,
+    /// The seed of its eigensolver start and its k-means.
+    pub seed: u64,
+}
+
+/// Steps 1-2 of [`run`]: checks the input and the parameters, finds the main body and builds
+/// the affinity graph of the other points exactly as the stage does.
+pub fn affinity_graph(input: &Input<'_>, params: &Params) -> Result<AffinityGraph, Error> {
+    let affinity = checked_affinity(input, params)?;
+    build_affinity_graph(input, params, affinity)
+}
+
+/// Step 3 of [`run`] for one component: its local labels `0..k` (aligned with
+/// `component.points`) by [`Params::method`]: the smallest eigenvectors of the component's
+/// normalized Laplacian, rows normalized, k-means ([`Method::Kmeans`]); or recursive 2-way
+/// normalized cuts ([`Method::RecursiveNcut`]).
+pub fn split_component(
+    graph: &AffinityGraph,
+    component: &Component,
+    params: &Params,
+) -> Result<Vec<usize>, Error> {
+    params.validate()?;
+    let sub = graph.induced(&component.points)?;
+    let split = match component.k {
+        SegmentCount::Fixed(k) => Split::Fixed(k),
+        SegmentCount::Auto(_) => Split::Auto {
+            k_max: params.k_max,
+            ncut_max: params.ncut_max,
+        },
+    };
+    match params.method {
+        Method::Kmeans => spectral::kmeans_segments(
+            &sub,
+            split,
+            params.dense_eigen_max,
+            params.kmeans_restarts,
+            params.kmeans_max_iterations,
+            component.seed,
+        ),
+        Method::RecursiveNcut => {
+            spectral::recursive_cut_segments(&sub, split, params.dense_eigen_max, component.seed)
+        }
+    }
+}
+
+/// The spectral embedding [`split_component`] clusters with [`Method::Kmeans`]: the `nev`
+/// smallest eigenvalues (ascending) of the component's normalized Laplacian
+/// `L = I − D^{-1/2} W D^{-1/2}` and their eigenvectors as the columns of a
+/// `component.points.len() × nev` matrix (before the row normalization), by the same solver
+/// and seed.
+pub fn spectral_embedding(
+    graph: &AffinityGraph,
+    component: &Component,
+    nev: usize,
+    params: &Params,
+) -> Result<(Vec<f64>, faer::Mat<f64>), Error> {
+    params.validate()?;
+    let sub = graph.induced(&component.points)?;
+    spectral::smallest_eigen(&sub, nev, params.dense_eigen_max, component.seed)
+}
+
+/// Steps 3-4 of [`run`]: every component of [`AffinityGraph::components`] split by
+/// [`split_component`] (in parallel), then the global labels: the main body 0, the segments
+/// `1..` (or `0..` without a main body) ordered by their smallest point, `None` for the
+/// points no segment takes. One entry per point of the graph.
+pub fn spectral_labels(
+    graph: &AffinityGraph,
+    params: &Params,
+) -> Result<Vec<Option<usize>>, Error> {
+    params.validate()?;
+    let components = graph.components(params);
+    let per_component: Vec<Vec<usize>> = components
+        .par_iter()
+        .map(|c| split_component(graph, c, params))
+        .collect::<Result<_, _>>()?;
+    let mut labels: Vec<Option<usize>> = graph.main_body.iter().map(|&m| m.then_some(0)).collect();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for (component, local) in components.iter().zip(&per_component) {
+        let k_local = local.iter().copied().max().map_or(0, |m| m + 1);
+        let mut members = vec![Vec::new(); k_local];
+        for (&p, &l) in component.points.iter().zip(local) {
+            members[l].push(p);
+        }
+        groups.extend(members.into_iter().filter(|m| !m.is_empty()));
+    }
+    groups.sort_by_key(|g| g[0]);
+    let offset = usize::from(graph.has_main_body());
+    for (s, g) in groups.iter().enumerate() {
+        for &p in g {
+            labels[p] = Some(s + offset);
+        }
+    }
+    Ok(labels)
+}
+
+/// Validates the parameters and the input and resolves [`AffinityKind::Auto`].
+fn checked_affinity(input: &Input<'_>, params: &Params) -> Result<AffinityKind, Error> {
     params.validate()?;
     let obs = input.observations;
     asfm_types::Artifact::validate(obs).map_err(|e| Error::InvalidInput {
@@ -128,7 +392,6 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
         })?;
     }
     let n = obs.points();
-    let frames = obs.frames();
     if let Some(rs) = input.rayspace
         && rs.points.len() != n
     {
@@ -139,31 +402,29 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
             ),
         });
     }
-    let affinity = match (params.affinity, input.rayspace) {
-        (AffinityKind::Auto, Some(_)) => AffinityKind::Rigidity,
-        (AffinityKind::Auto, None) => AffinityKind::Lsa,
-        (AffinityKind::Rigidity, None) => {
-            return Err(Error::InvalidInput {
-                what: "affinity `rigidity` needs the rayspace (3D estimates); use `lsa` or \
-                       `range_velocity` for tracks without cameras"
-                    .into(),
-            });
-        }
-        (a, _) => a,
-    };
-    progress.start("segment", 3);
+    match (params.affinity, input.rayspace) {
+        (AffinityKind::Auto, Some(_)) => Ok(AffinityKind::Rigidity),
+        (AffinityKind::Auto, None) => Ok(AffinityKind::Lsa),
+        (AffinityKind::Rigidity, None) => Err(Error::InvalidInput {
+            what: "affinity `rigidity` needs the rayspace (3D estimates); use `lsa` or \
+                   `range_velocity` for tracks without cameras"
+                .into(),
+        }),
+        (a, _) => Ok(a),
+    }
+}
 
+/// The main body and the affinity graph for a checked input and a resolved affinity.
+fn build_affinity_graph(
+    input: &Input<'_>,
+    params: &Params,
+    affinity: AffinityKind,
+) -> Result<AffinityGraph, Error> {
+    let obs = input.observations;
+    let n = obs.points();
+    let frames = obs.frames();
     // 1. Main body.
     let main_body = main_body_points(obs, input.rayspace, params);
-    let mut labels: Vec<Option<usize>> = vec![None; n];
-    let has_main = main_body.iter().any(|&m| m);
-    if has_main {
-        for (l, &m) in labels.iter_mut().zip(&main_body) {
-            if m {
-                *l = Some(0);
-            }
-        }
-    }
 
     // 2. Affinity graph over the other points.
     let min_common = params.min_common_frames;
@@ -272,92 +533,11 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
             (active, graph)
         }
     };
-    progress.advance(1);
-
-    // 3. Components, the share of k of each, and the spectral split of each.
-    let components: Vec<Vec<usize>> = graph
-        .components(&active)
-        .into_iter()
-        .filter(|c| c.len() >= params.min_segment_points.max(1))
-        .collect();
-    let shares: Vec<Split> = match params.k {
-        SegmentCount::Fixed(k) => {
-            let rest = k.saturating_sub(usize::from(has_main));
-            let sizes: Vec<usize> = components.iter().map(|c| c.len()).collect();
-            dhondt(rest, &sizes).into_iter().map(Split::Fixed).collect()
-        }
-        SegmentCount::Auto(_) => vec![
-            Split::Auto {
-                k_max: params.k_max,
-                ncut_max: params.ncut_max,
-            };
-            components.len()
-        ],
-    };
-    let per_component: Vec<Vec<usize>> = components
-        .par_iter()
-        .zip(shares.par_iter())
-        .enumerate()
-        .map(|(c, (nodes, split))| {
-            let sub = graph.induced(nodes);
-            let seed = params
-                .seed
-                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                .wrapping_add(c as u64);
-            match params.method {
-                Method::Kmeans => spectral::kmeans_segments(
-                    &sub,
-                    *split,
-                    params.dense_eigen_max,
-                    params.kmeans_restarts,
-                    params.kmeans_max_iterations,
-                    seed,
-                ),
-                Method::RecursiveNcut => {
-                    spectral::recursive_cut_segments(&sub, *split, params.dense_eigen_max, seed)
-                }
-            }
-        })
-        .collect::<Result<_, _>>()?;
-    progress.advance(1);
-
-    // 4. Global labels: main body 0, then segments ordered by their smallest point.
-    let mut groups: Vec<Vec<usize>> = Vec::new();
-    for (nodes, local) in components.iter().zip(&per_component) {
-        let k_local = local.iter().copied().max().map_or(0, |m| m + 1);
-        let mut members = vec![Vec::new(); k_local];
-        for (&p, &l) in nodes.iter().zip(local) {
-            members[l].push(p);
-        }
-        groups.extend(members.into_iter().filter(|m| !m.is_empty()));
-    }
-    groups.sort_by_key(|g| g[0]);
-    let offset = usize::from(has_main);
-    for (s, g) in groups.iter().enumerate() {
-        for &p in g {
-            labels[p] = Some(s + offset);
-        }
-    }
-    progress.advance(1);
-    progress.finish();
-    let method_name = match params.method {
-        Method::Kmeans => "spectral_kmeans",
-        Method::RecursiveNcut => "recursive_ncut",
-    };
-    let affinity_name = match affinity {
-        AffinityKind::Rigidity | AffinityKind::Auto => "rigidity",
-        AffinityKind::RangeVelocity => "range_velocity",
-        AffinityKind::Lsa => "lsa",
-    };
-    let k_name = match params.k {
-        SegmentCount::Fixed(k) => k.to_string(),
-        SegmentCount::Auto(_) => "auto".into(),
-    };
-    Ok(Segmentation {
-        labels,
-        segments: groups.len() + offset,
-        main_body: has_main.then_some(0),
-        method: format!("{method_name}:{affinity_name} k={k_name}"),
+    Ok(AffinityGraph {
+        main_body,
+        active,
+        graph,
+        affinity,
     })
 }
 

@@ -9,19 +9,19 @@
 //!    unseen entries 0, with faer (`Mat::thin_svd`, the call `asfm_factor::linalg::thin_svd`
 //!    makes).
 //! 2. `spectral`: the segment stage's rigidity affinity graph on the default scene (rayspace
-//!    and segment defaults), its largest connected component and that component's share of k;
-//!    asfm's embedding + k-means on it ([`spectral::kmeans_fixed`]).
-//! 3. `rigid`: the true segment of the first solar panel, `asfm_rigid::fit_body` with a fixed
-//!    λrb, no outlier rejection and one round of LM to convergence, from the init `fit_body`
-//!    computes; the init point, cameras and sightings are exported so the peers start there.
+//!    and segment defaults, `asfm_segment::affinity_graph`), its largest connected component
+//!    and that component's share of k (`AffinityGraph::components`); asfm's embedding +
+//!    k-means on it is the stage's own `asfm_segment::split_component`.
+//! 3. `rigid`: the true segment of the first solar panel with a fixed λrb, no outlier
+//!    rejection and one round of LM to convergence: `asfm_rigid::prepare_body` (the init
+//!    `fit_body` computes; its start, cameras and sightings are exported so the peers start
+//!    there) and `PreparedBody::fit_from` (the LM alone, timed).
 //! 4. `lowrank`: `asfm_factor::low_rank_missing` (damped variable projection) on a planted
 //!    72 × 319 rank-4 matrix with 77 % missing, one restart per start seed.
 //!
 //! Results go to `<out>/asfm.json`; `run.py` reads it and prints the table.
 
 mod lowrank;
-mod rigid;
-mod spectral;
 
 use anyhow::{Context, Result, anyhow, bail};
 use asfm_types::NoProgress;
@@ -136,25 +136,6 @@ fn adjusted_rand_index(a: &[usize], b: &[usize]) -> f64 {
     (index - expected) / (max - expected)
 }
 
-/// D'Hondt shares of `k` among components (the segment crate's `dhondt`, copied).
-fn dhondt(k: usize, sizes: &[usize]) -> Vec<usize> {
-    let mut share = vec![1usize; sizes.len()];
-    let mut left = k.saturating_sub(sizes.len());
-    while left > 0 {
-        let best = (0..sizes.len())
-            .filter(|&c| share[c] < sizes[c])
-            .max_by(|&a, &b| {
-                let qa = sizes[a] as f64 / (share[a] + 1) as f64;
-                let qb = sizes[b] as f64 / (share[b] + 1) as f64;
-                qa.total_cmp(&qb).then(b.cmp(&a))
-            });
-        let Some(c) = best else { break };
-        share[c] += 1;
-        left -= 1;
-    }
-    share
-}
-
 fn npy<A, D>(dir: &Path, name: &str, a: &ndarray::ArrayBase<A, D>) -> Result<()>
 where
     A: ndarray::Data,
@@ -243,15 +224,13 @@ fn task_svd(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
     }))
 }
 
-/// The segment stage's spectral problem on its largest affinity component: the component's
-/// graph, its nodes (point indices), its share of k, the seed the stage gives it and the
-/// stage's own labels of those nodes.
+/// The segment stage's spectral problem on its largest affinity component: the stage's
+/// affinity graph, that component (points, share of k, seed), its index, and the stage's own
+/// labels of its points.
 struct SpectralProblem {
-    sub: spectral::Graph,
-    nodes: Vec<usize>,
-    k: usize,
-    seed: u64,
-    component: usize,
+    graph: asfm_segment::AffinityGraph,
+    component: asfm_segment::Component,
+    index: usize,
     components: usize,
     stage_labels: Vec<usize>,
 }
@@ -261,72 +240,46 @@ fn spectral_problem(
     rayspace: &asfm_types::RaySpace,
     params: &asfm_segment::Params,
 ) -> Result<SpectralProblem> {
-    let seg = asfm_segment::run(
-        &asfm_segment::Input {
-            observations: obs,
-            rayspace: Some(rayspace),
-        },
-        params,
-        &NoProgress,
-    )
-    .map_err(|e| anyhow!("{e}"))?;
-    let n = obs.points();
-    let main_body: Vec<bool> = (0..n)
-        .map(|p| seg.main_body.is_some() && seg.labels[p] == seg.main_body)
-        .collect();
-    let has_main = main_body.iter().any(|&m| m);
-    let (active, graph) = spectral::rigidity_graph(rayspace, obs.frames(), &main_body, params);
-    let components: Vec<Vec<usize>> = graph
-        .components(&active)
-        .into_iter()
-        .filter(|c| c.len() >= params.min_segment_points.max(1))
-        .collect();
-    let asfm_segment::SegmentCount::Fixed(k_total) = params.k else {
-        bail!("the segment k is not a fixed number");
+    let input = asfm_segment::Input {
+        observations: obs,
+        rayspace: Some(rayspace),
     };
-    let sizes: Vec<usize> = components.iter().map(|c| c.len()).collect();
-    let shares = dhondt(k_total.saturating_sub(usize::from(has_main)), &sizes);
-    let (ci, nodes) = components
+    let seg = asfm_segment::run(&input, params, &NoProgress).map_err(|e| anyhow!("{e}"))?;
+    let graph = asfm_segment::affinity_graph(&input, params).map_err(|e| anyhow!("{e}"))?;
+    let components = graph.components(params);
+    let (index, component) = components
         .iter()
         .enumerate()
-        .max_by_key(|(i, c)| (c.len(), std::cmp::Reverse(*i)))
+        .max_by_key(|(i, c)| (c.points.len(), std::cmp::Reverse(*i)))
         .ok_or_else(|| anyhow!("the affinity graph has no component"))?;
-    let seed = params
-        .seed
-        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(ci as u64);
+    let stage_labels = component
+        .points
+        .iter()
+        .map(|&p| seg.labels[p].unwrap_or(usize::MAX))
+        .collect();
     Ok(SpectralProblem {
-        sub: graph.induced(nodes),
-        nodes: nodes.clone(),
-        k: shares[ci],
-        seed,
-        component: ci,
+        component: component.clone(),
+        index,
         components: components.len(),
-        stage_labels: nodes
-            .iter()
-            .map(|&p| seg.labels[p].unwrap_or(usize::MAX))
-            .collect(),
+        stage_labels,
+        graph,
     })
 }
 
 fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
     let params = asfm_segment::Params::default();
     let sp = spectral_problem(&scene.sim.observations, &scene.rayspace, &params)?;
-    let (sub, nodes, k, seed, ci) = (&sp.sub, &sp.nodes, sp.k, sp.seed, sp.component);
+    let (graph, comp) = (&sp.graph, &sp.component);
+    let asfm_segment::SegmentCount::Fixed(k) = comp.k else {
+        bail!("the segment k is not a fixed number");
+    };
+    let nodes = &comp.points;
     let (t, labels) = time_median(runs, || {
-        spectral::kmeans_fixed(
-            sub,
-            k,
-            params.dense_eigen_max,
-            params.kmeans_restarts,
-            params.kmeans_max_iterations,
-            seed,
-        )
-        .map_err(|e| anyhow!("{e}"))
+        asfm_segment::split_component(graph, comp, &params).map_err(|e| anyhow!("{e}"))
     })?;
     // where the time goes: the eigensolver alone
     let (t_eigen, _) = time_median(runs, || {
-        spectral::smallest_eigen(sub, k, params.dense_eigen_max, seed).map_err(|e| anyhow!("{e}"))
+        asfm_segment::spectral_embedding(graph, comp, k, &params).map_err(|e| anyhow!("{e}"))
     })?;
     // the well-posed variant: k = the number of true parts among these points
     let truth_parts: std::collections::BTreeSet<usize> = nodes
@@ -334,32 +287,23 @@ fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
         .map(|&p| scene.sim.truth.point_part[p])
         .collect();
     let k_true = truth_parts.len();
+    let comp_true = asfm_segment::Component {
+        k: asfm_segment::SegmentCount::Fixed(k_true),
+        ..comp.clone()
+    };
     let (t_true, labels_true) = time_median(runs, || {
-        spectral::kmeans_fixed(
-            sub,
-            k_true,
-            params.dense_eigen_max,
-            params.kmeans_restarts,
-            params.kmeans_max_iterations,
-            seed,
-        )
-        .map_err(|e| anyhow!("{e}"))
+        asfm_segment::split_component(graph, &comp_true, &params).map_err(|e| anyhow!("{e}"))
     })?;
-    // the stage's own labels on these nodes: the copy must reproduce them
+    // the stage's own labels on these nodes: split_component is the stage's step
     let ari_stage = adjusted_rand_index(&labels, &sp.stage_labels);
     let truth: Vec<usize> = nodes
         .iter()
         .map(|&p| scene.sim.truth.point_part[p])
         .collect();
-    let (mut ri, mut rj, mut rw) = (Vec::new(), Vec::new(), Vec::new());
-    for i in 0..sub.nodes() {
-        let (cols, w) = sub.row(i);
-        for (&j, &x) in cols.iter().zip(w) {
-            ri.push(i as i64);
-            rj.push(j as i64);
-            rw.push(x);
-        }
-    }
+    let edges = graph.edges_within(nodes).map_err(|e| anyhow!("{e}"))?;
+    let ri: Vec<i64> = edges.iter().map(|e| e.0 as i64).collect();
+    let rj: Vec<i64> = edges.iter().map(|e| e.1 as i64).collect();
+    let rw: Vec<f64> = edges.iter().map(|e| e.2).collect();
     npy(dir, "spectral_rows.npy", &Array1::from(ri))?;
     npy(dir, "spectral_cols.npy", &Array1::from(rj))?;
     npy(dir, "spectral_weights.npy", &Array1::from(rw))?;
@@ -372,16 +316,30 @@ fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
         "asfm_ktrue_s": t_true,
         "eigen_s": t_eigen,
         "ari_asfm_ktrue_vs_truth": adjusted_rand_index(&labels_true, &truth),
-        "size": format!("{} nodes, {} edges, k = {k}", sub.nodes(), sub.edge_count()),
-        "nodes": sub.nodes(),
+        "size": format!("{} nodes, {} edges, k = {k}", nodes.len(), edges.len() / 2),
+        "nodes": nodes.len(),
         "k": k,
         "asfm_s": t,
         "what": "embedding (normalized Laplacian, k smallest) + k-means, segment defaults",
-        "ari_copy_vs_stage": ari_stage,
+        "ari_component_vs_stage": ari_stage,
         "ari_asfm_vs_truth": adjusted_rand_index(&labels, &truth),
-        "component": ci,
+        "component": sp.index,
         "components": sp.components,
     }))
+}
+
+/// The rigid problem of one body, as `fit_body` sets it up with λrb fixed at `lambda`, no
+/// outlier rejection and one long round, so that its LM is the one the peers run.
+fn rigid_bench_params(lambda: f64, base: &asfm_rigid::Params) -> asfm_rigid::Params {
+    asfm_rigid::Params {
+        smoothness_weight_init: lambda,
+        adapt_smoothness: false,
+        reject_outliers: false,
+        max_rounds: 1,
+        round_iterations: 1000,
+        cost_tolerance: 1e-10,
+        ..base.clone()
+    }
 }
 
 fn task_rigid(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
@@ -410,24 +368,20 @@ fn task_rigid(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
     )
     .map_err(|e| anyhow!("{e}"))?;
     let lambda = full.smoothness_weight;
-    let pre = rigid::prepare(obs, &scene.rayspace, segment, &points, &base)
-        .map_err(|e| anyhow!("{e}"))?;
-    let (reproj0, smooth0, _) =
-        rigid::cost_parts(&pre, &pre.param).ok_or_else(|| anyhow!("init behind a camera"))?;
-    let params = asfm_rigid::Params {
-        smoothness_weight_init: lambda,
-        adapt_smoothness: false,
-        reject_outliers: false,
-        max_rounds: 1,
-        round_iterations: 1000,
-        cost_tolerance: 1e-10,
-        ..base
-    };
-    let cost0 = reproj0 + lambda * smooth0;
-    let (t_init, _) = time_median(runs, || {
-        rigid::prepare(obs, &scene.rayspace, segment, &points, &params).map_err(|e| anyhow!("{e}"))
+    let params = rigid_bench_params(lambda, &base);
+    let (t_init, pre) = time_median(runs, || {
+        asfm_rigid::prepare_body(obs, &scene.rayspace, segment, &points, false, &[], &params)
+            .map_err(|e| anyhow!("{e}"))
     })?;
-    let (t_fit, body) = time_median(runs, || {
+    let cost0 = pre.cost(pre.initial()).map_err(|e| anyhow!("{e}"))?;
+    let (t_fit, (body, final_state)) = time_median(runs, || {
+        pre.fit_from(pre.initial(), &NoProgress)
+            .map_err(|e| anyhow!("{e}"))
+    })?;
+    let state_final = pre.cost(&final_state).map_err(|e| anyhow!("{e}"))?;
+    // one code path: fit_body with the same parameters gives the same body (compared by the
+    // bit-exact Debug text: a point without sightings has a NaN RMS, and NaN != NaN)
+    let (t_fit_body, direct) = time_median(runs, || {
         asfm_rigid::fit_body(
             obs,
             &scene.rayspace,
@@ -439,71 +393,63 @@ fn task_rigid(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
         )
         .map_err(|e| anyhow!("{e}"))
     })?;
-    // check the copied cost on asfm's final parameters
-    let rotations: Vec<_> = body.w_from_body.iter().map(|x| x.rotation).collect();
-    let translations: Vec<_> = body
-        .w_from_body
-        .iter()
-        .map(|x| x.translation.vector)
-        .collect();
-    let final_param = asfm_rigid::problem::BodyParam {
-        origin_in_body: rigid::optimal_origin(&rotations, &translations),
-        rotations,
-        translations,
-        shape: body.shape_in_body.iter().map(|x| x.coords).collect(),
-    };
-    let (r1, s1, _) = rigid::cost_parts(&pre, &final_param)
-        .ok_or_else(|| anyhow!("asfm's final point is behind a camera"))?;
-    let copy_final = r1 + lambda * s1;
+    if format!("{direct:?}") != format!("{body:?}") {
+        bail!("prepare_body + fit_from differs from fit_body with the same parameters");
+    }
     // export the problem: used points and sightings, renumbered
-    let data = &pre.data;
-    let np = data.points.len();
-    let mut local = vec![usize::MAX; np];
+    let used_point = pre.point_used();
+    let mut local = vec![usize::MAX; used_point.len()];
     let mut used_points = Vec::new();
-    for p in 0..np {
-        if pre.point_active[p] {
+    for (p, &used) in used_point.iter().enumerate() {
+        if used {
             local[p] = used_points.len();
             used_points.push(p);
         }
     }
     let (mut of, mut op, mut ouv) = (Vec::new(), Vec::new(), Vec::new());
-    for (k, s) in data.sightings.iter().enumerate() {
-        if pre.sighting_active[k] && pre.point_active[s.point] {
-            of.push(s.frame as i64);
-            op.push(local[s.point] as i64);
-            ouv.extend_from_slice(&s.uv);
-        }
+    for s in pre.sightings().iter().filter(|s| s.used) {
+        of.push(s.frame as i64);
+        op.push(local[s.point] as i64);
+        ouv.extend_from_slice(&s.uv);
     }
-    let nf = data.frames.len();
+    let cams = obs
+        .cameras
+        .as_ref()
+        .ok_or_else(|| anyhow!("the default scene has no cameras"))?;
+    let init = pre.initial();
+    let nf = pre.frames().len();
     let nobs = of.len();
     let mut cam_r = Array3::<f64>::zeros((nf, 3, 3));
     let mut cam_c = Array2::<f64>::zeros((nf, 3));
     let mut cam_k = Array2::<f64>::zeros((nf, 4));
     let mut rot0 = Array3::<f64>::zeros((nf, 3, 3));
     let mut t0 = Array2::<f64>::zeros((nf, 3));
-    for f in 0..nf {
-        let c = &data.cams[f];
-        let r = pre.param.rotations[f].to_rotation_matrix().into_inner();
+    for (f, &frame) in pre.frames().iter().enumerate() {
+        let c = &cams[frame];
+        let cam_from_w = c.w_from_cam.rotation.inverse().to_rotation_matrix();
+        let center = c.w_from_cam.translation.vector;
+        let r = init.rotations[f].to_rotation_matrix();
         for i in 0..3 {
             for j in 0..3 {
-                cam_r[[f, i, j]] = c.cam_from_w[(i, j)];
+                cam_r[[f, i, j]] = cam_from_w[(i, j)];
                 rot0[[f, i, j]] = r[(i, j)];
             }
-            cam_c[[f, i]] = c.center_in_w[i];
-            t0[[f, i]] = pre.param.translations[f][i];
+            cam_c[[f, i]] = center[i];
+            t0[[f, i]] = init.translations[f][i];
         }
-        cam_k[[f, 0]] = c.fx;
-        cam_k[[f, 1]] = c.fy;
-        cam_k[[f, 2]] = c.cx;
-        cam_k[[f, 3]] = c.cy;
+        let k = &c.intrinsics;
+        cam_k[[f, 0]] = k.fx;
+        cam_k[[f, 1]] = k.fy;
+        cam_k[[f, 2]] = k.cx;
+        cam_k[[f, 3]] = k.cy;
     }
     let mut x0 = Array2::<f64>::zeros((used_points.len(), 3));
     for (i, &p) in used_points.iter().enumerate() {
         for a in 0..3 {
-            x0[[i, a]] = pre.param.shape[p][a];
+            x0[[i, a]] = init.shape[p][a];
         }
     }
-    let d0 = pre.param.origin_in_body;
+    let d0 = init.origin_in_body;
     npy(dir, "rigid_cam_from_w.npy", &cam_r)?;
     npy(dir, "rigid_cam_center.npy", &cam_c)?;
     npy(dir, "rigid_cam_k.npy", &cam_k)?;
@@ -527,17 +473,17 @@ fn task_rigid(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
             used_points.len(), 6 * nf + 3 * used_points.len() + 3),
         "part": truth.parts[part].name,
         "lambda": lambda,
-        "min_depth": data.min_depth,
+        "min_depth": pre.min_depth(),
         "init_cost": cost0,
         "final_cost": body.cost,
-        "copy_final_cost": copy_final,
+        "state_final_cost": state_final,
         "iterations": body.iterations,
         "stage_iterations": full.iterations,
         "residuals": body.residual_count,
-        "asfm_s": (t_fit - t_init).max(0.0),
-        "fit_body_s": t_fit,
+        "asfm_s": t_fit,
+        "fit_body_s": t_fit_body,
         "init_s": t_init,
-        "what": "Schur LM (fit_body, one round, fixed λ, no rejection) minus its init",
+        "what": "Schur LM (PreparedBody::fit_from: one round, fixed λ, no rejection)",
     }))
 }
 
@@ -649,10 +595,11 @@ mod tests {
         assert!(adjusted_rand_index(&a, &b).abs() < 0.05);
     }
 
-    /// The copied affinity + embedding + k-means must give the segment stage's own labels:
-    /// this fails when the segment crate changes and `spectral.rs` falls behind it.
+    /// The component split the benchmark times is the stage's own: the stage's labels of the
+    /// component's points are a relabelling of `split_component`'s (ARI 1), and the stage's
+    /// whole labelling is `spectral_labels` of `affinity_graph`.
     #[test]
-    fn spectral_copy_reproduces_the_segment_stage() {
+    fn split_component_is_the_segment_stage() {
         let sim = asfm_sim::Params {
             frames: 30,
             points: 400,
@@ -672,73 +619,68 @@ mod tests {
             ..asfm_segment::Params::default()
         };
         let sp = spectral_problem(&scene.observations, &rs, &params).unwrap();
+        let asfm_segment::SegmentCount::Fixed(k) = sp.component.k else {
+            panic!("a fixed k gives fixed shares");
+        };
         assert!(
-            sp.k >= 2 && sp.nodes.len() > 20,
-            "k {} on {} nodes",
-            sp.k,
-            sp.nodes.len()
+            k >= 2 && sp.component.points.len() > 20,
+            "k {k} on {} nodes",
+            sp.component.points.len()
         );
-        let labels = spectral::kmeans_fixed(
-            &sp.sub,
-            sp.k,
-            params.dense_eigen_max,
-            params.kmeans_restarts,
-            params.kmeans_max_iterations,
-            sp.seed,
-        )
-        .unwrap();
+        let labels = asfm_segment::split_component(&sp.graph, &sp.component, &params).unwrap();
+        assert_eq!(labels.iter().max(), Some(&(k - 1)), "{k} segments");
         let ari = adjusted_rand_index(&labels, &sp.stage_labels);
         assert!(
             (ari - 1.0).abs() < 1e-12,
             "ARI with the stage's labels {ari}"
         );
+        let input = asfm_segment::Input {
+            observations: &scene.observations,
+            rayspace: Some(&rs),
+        };
+        let seg = asfm_segment::run(&input, &params, &NoProgress).unwrap();
+        assert_eq!(
+            asfm_segment::spectral_labels(&sp.graph, &params).unwrap(),
+            seg.labels
+        );
+        // the exported matrix is the component's symmetric affinity
+        let edges = sp.graph.edges_within(&sp.component.points).unwrap();
+        assert!(!edges.is_empty());
+        for &(i, j, w) in &edges {
+            assert!(i != j && w > 0.0 && w <= 1.0);
+            assert!(edges.contains(&(j, i, w)), "({i}, {j}) has no mirror");
+        }
     }
 
-    /// The copied preparation and cost must be `fit_body`'s: the copied cost of fit_body's
-    /// result equals the cost it reports, and one LM step from fit_body's own start lowers the
-    /// copied initial cost (it starts where the copy says).
+    /// The benchmark's split of `fit_body` is `fit_body`: `prepare_body` + `fit_from` gives the
+    /// same body, the cost of the final state is the cost it reports, the LM lowers the
+    /// initial cost, and one iteration from the same start lands between the two.
     #[test]
-    fn rigid_copy_matches_fit_body() {
+    fn prepared_body_is_fit_body() {
         let (obs, rs, seg) = asfm_rigid::testing::cube_scene(12, 0.02, 0.5);
         let points = seg.members(0);
         let params = asfm_rigid::Params {
             init_seeds: 200,
-            adapt_smoothness: false,
-            reject_outliers: false,
-            smoothness_weight_init: 10.0,
-            max_rounds: 1,
             round_iterations: 200,
             cost_tolerance: 1e-12,
-            ..asfm_rigid::Params::default()
+            ..rigid_bench_params(10.0, &asfm_rigid::Params::default())
         };
-        let pre = rigid::prepare(&obs, &rs, 0, &points, &params).unwrap();
-        let (r0, s0, _) = rigid::cost_parts(&pre, &pre.param).unwrap();
-        let cost0 = r0 + 10.0 * s0;
-        let body =
+        let pre = asfm_rigid::prepare_body(&obs, &rs, 0, &points, false, &[], &params).unwrap();
+        let cost0 = pre.cost(pre.initial()).unwrap();
+        let (body, state) = pre.fit_from(pre.initial(), &NoProgress).unwrap();
+        let direct =
             asfm_rigid::fit_body(&obs, &rs, 0, &points, false, &params, &NoProgress).unwrap();
-        let rotations: Vec<_> = body.w_from_body.iter().map(|x| x.rotation).collect();
-        let translations: Vec<_> = body
-            .w_from_body
-            .iter()
-            .map(|x| x.translation.vector)
-            .collect();
-        let fin = asfm_rigid::problem::BodyParam {
-            origin_in_body: rigid::optimal_origin(&rotations, &translations),
-            rotations,
-            translations,
-            shape: body.shape_in_body.iter().map(|x| x.coords).collect(),
-        };
-        let (r1, s1, _) = rigid::cost_parts(&pre, &fin).unwrap();
-        let copied = r1 + 10.0 * s1;
-        let rel = (copied - body.cost).abs() / body.cost;
+        assert_eq!(format!("{body:?}"), format!("{direct:?}"));
+        let fin = pre.cost(&state).unwrap();
+        let rel = (fin - body.cost).abs() / body.cost;
         assert!(
-            rel < 1e-8,
-            "copied cost {copied} vs fit_body's {}",
+            rel < 1e-12,
+            "cost of the final state {fin} vs {}",
             body.cost
         );
         assert!(
             body.cost < cost0,
-            "final {} not below the copied start {cost0}",
+            "final {} not below the start {cost0}",
             body.cost
         );
         let one = asfm_rigid::Params {
@@ -753,12 +695,6 @@ mod tests {
     fn median_of_odd_and_even_samples() {
         assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
-    }
-
-    #[test]
-    fn dhondt_matches_the_segment_crate() {
-        assert_eq!(dhondt(10, &[100, 100]), vec![5, 5]);
-        assert_eq!(dhondt(4, &[300, 100]), vec![3, 1]);
     }
 
     #[test]
