@@ -7,6 +7,7 @@ mod commands;
 mod factor_commands;
 mod io_commands;
 mod progress;
+mod sweep_commands;
 mod table;
 
 use clap::{Parser, Subcommand};
@@ -45,7 +46,7 @@ enum Command {
         #[arg(long)]
         kind: Option<String>,
     },
-    /// Make a run folder from tracks (and cameras, labels) in CSV.
+    /// Make a run folder from tracks (and cameras, labels) in CSV, or a Hopkins-style .mat.
     Import(io_commands::ImportArgs),
     /// Write a run's results for other tools (csv, npy, ply, urdf, joints-csv, json).
     Export(io_commands::ExportArgs),
@@ -53,6 +54,8 @@ enum Command {
     Factor(factor_commands::FactorArgs),
     /// The seed 000 hand experiment: hierarchical factorization and its Table 2.
     Hand(factor_commands::HandArgs),
+    /// Run a parameter sweep (a preset or a sweep file), emit its jobs, or collect its summary.
+    Sweep(sweep_commands::SweepArgs),
     /// Print the configuration.
     Config {
         /// The full default configuration as commented TOML.
@@ -104,6 +107,7 @@ fn main() -> std::process::ExitCode {
         Command::Export(args) => io_commands::export(args),
         Command::Factor(args) => factor_commands::factor(args),
         Command::Hand(args) => factor_commands::hand(args),
+        Command::Sweep(args) => sweep_commands::sweep(args, cli.quiet),
         Command::Config {
             default,
             config,

@@ -236,7 +236,7 @@ impl Params {
                 ),
             ));
         }
-        if !(self.max_gap_spacings > 0.0) {
+        if self.max_gap_spacings.is_nan() || self.max_gap_spacings <= 0.0 {
             return Err(bad(
                 "max_gap_spacings",
                 format!(

@@ -35,6 +35,7 @@ mod manifest;
 mod oracle;
 mod runner;
 mod stage;
+pub mod sweep;
 
 pub use config::Config;
 pub use figures::evaluation_json;

@@ -41,11 +41,13 @@ pub use artifacts::{model_figures, sim_figures};
 mod draw;
 mod plots2d;
 mod plots3d;
+mod sweep_plots;
 
 pub use plots2d::{JointSeries, Series, contour, joint_angles, line_plot, route, trajectory_mask};
 pub use plots3d::{
     JointGlyph, Labelled, parts_and_joints, point_cloud, truth_vs_recovered, workspace_grid,
 };
+pub use sweep_plots::{Panel, Surface, metric_panels, polynomial_surface};
 
 /// One figure: the same drawing as PNG bytes and as SVG text.
 #[derive(Debug, Clone, PartialEq)]

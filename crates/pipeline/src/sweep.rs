@@ -1,0 +1,1542 @@
+//! Parameter sweeps: a base configuration and axes of values, one normal run folder per point
+//! of their cartesian product, a summary of every metric and the sweep's figures.
+//!
+//! A sweep folder holds
+//!
+//! ```text
+//! DIR/sweep.toml         the sweep as run (its axes, base and extra --set overrides)
+//! DIR/runs/<name>/       one normal run folder per run (config.toml, manifest.json, artifacts)
+//! DIR/summary.csv|json   one row per run: axis values, status, pass, score, times, every metric
+//! DIR/figures/           metrics against the swept parameter; the score contour for two numbers
+//! DIR/jobs.txt           (--emit-jobs) one self-contained `asfm run` command per run
+//! ```
+//!
+//! A run's name comes from its axis values (`route=nmc+theta_deg=-90`), so adding a value to
+//! an axis leaves every other run's folder and cache in place. Each run goes through
+//! [`crate::run`], so a finished run is all cache hits and costs only reading its headers.
+//!
+//! The acceptance checks ([`THRESHOLDS`]) and the combined score ([`score`]) are defined here
+//! once; docs/SWEEPS.md explains both.
+//!
+//! ```
+//! use asfm_pipeline::sweep::Sweep;
+//! let sweep = Sweep::parse(r#"
+//! name = "tiny"
+//! [base.sim]
+//! points = 300
+//! [[axis]]
+//! key = "sim.route"
+//! values = ["nmc", "flyby"]
+//! [[axis]]
+//! key = "sim.theta_deg"
+//! values = [-45, 0, 45]
+//! "#, "tiny.toml").unwrap();
+//! let runs = sweep.plan().unwrap();
+//! assert_eq!(runs.len(), 6);
+//! assert_eq!(runs[0].name, "route=nmc+theta_deg=-45");
+//! assert_eq!(runs[5].config.sim.theta_deg, 45.0);
+//! // The fly-by's default k follows the route.
+//! assert_eq!(runs[5].config.segment.k, asfm_segment::SegmentCount::Fixed(10));
+//! ```
+
+use crate::config::Config;
+use crate::manifest::{Manifest, StageStatus};
+use crate::{Error, RunOptions, Silent, evaluation_json};
+use asfm_types::Evaluation;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// The built-in sweeps (`asfm sweep --preset NAME`).
+pub const PRESETS: [&str; 2] = ["illumination", "nmc-completion"];
+
+/// One swept parameter: a config key (`sim.theta_deg`, `segment.k`, any key `--set` takes)
+/// and its values, in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axis {
+    /// The dotted config key, as `--set` takes it.
+    pub key: String,
+    /// The values (TOML scalars: strings, integers, floats, booleans).
+    pub values: Vec<toml::Value>,
+}
+
+impl Axis {
+    /// Whether every value is a number (the axis can be an x axis or a contour axis).
+    pub fn is_numeric(&self) -> bool {
+        self.values.iter().all(|v| number(v).is_some())
+    }
+
+    /// The last part of the key (`theta_deg` of `sim.theta_deg`).
+    pub fn leaf(&self) -> &str {
+        self.key.rsplit('.').next().unwrap_or(&self.key)
+    }
+}
+
+/// A sweep: a base configuration and axes. Runs are the cartesian product of the axes, the
+/// first axis varying slowest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    /// The sweep's name (the default output folder is `sweeps/<name>`).
+    pub name: String,
+    /// What the sweep is for (free text).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub description: String,
+    /// `stage.key=value` overrides applied to every run after the base and before the axis
+    /// values (`asfm sweep --set` appends here).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sets: Vec<String>,
+    /// The base configuration: any tables of a normal config.toml (`[base.segment] k = 22`).
+    #[serde(default)]
+    pub base: toml::Table,
+    /// The swept parameters (`[[axis]]` tables).
+    #[serde(rename = "axis")]
+    pub axes: Vec<Axis>,
+}
+
+/// One run of a sweep, planned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedRun {
+    /// Position in the sweep (row of the summary).
+    pub index: usize,
+    /// The folder name under `DIR/runs/`, from the axis values.
+    pub name: String,
+    /// One value per axis.
+    pub values: Vec<toml::Value>,
+    /// The resolved configuration.
+    pub config: Config,
+}
+
+fn number(v: &toml::Value) -> Option<f64> {
+    match v {
+        toml::Value::Integer(i) => Some(*i as f64),
+        toml::Value::Float(f) => Some(*f),
+        _ => None,
+    }
+}
+
+/// A value as text for names, tables and CSV (strings unquoted, `-90` not `-90.0`).
+pub fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        toml::Value::Integer(i) => i.to_string(),
+        toml::Value::Float(f) => format!("{f}"),
+        toml::Value::Boolean(b) => b.to_string(),
+        other => other.to_string(),
+    }
+}
+
+fn value_json(v: &toml::Value) -> serde_json::Value {
+    match v {
+        toml::Value::String(s) => serde_json::json!(s),
+        toml::Value::Integer(i) => serde_json::json!(i),
+        toml::Value::Float(f) => serde_json::json!(f),
+        toml::Value::Boolean(b) => serde_json::json!(b),
+        other => serde_json::json!(other.to_string()),
+    }
+}
+
+/// Keeps letters, digits and `.-_`; anything else becomes `_`.
+fn sanitize(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+fn config_error(source: &str, reason: impl Into<String>) -> Error {
+    Error::Config {
+        source_name: source.to_string(),
+        reason: reason.into(),
+    }
+}
+
+fn int_axis(key: &str, values: impl IntoIterator<Item = i64>) -> Axis {
+    Axis {
+        key: key.into(),
+        values: values.into_iter().map(toml::Value::Integer).collect(),
+    }
+}
+
+/// θ from −90° to 90° in 15° steps (13 values).
+fn theta_axis() -> Axis {
+    int_axis("sim.theta_deg", (-6..=6).map(|i| 15 * i))
+}
+
+impl Sweep {
+    /// Parses a sweep file and checks it (every run's configuration must resolve).
+    pub fn parse(text: &str, source: &str) -> Result<Sweep, Error> {
+        let sweep: Sweep = toml::from_str(text).map_err(|e| config_error(source, e.to_string()))?;
+        sweep.check(source)?;
+        Ok(sweep)
+    }
+
+    /// A built-in sweep by name (see [`PRESETS`]).
+    pub fn preset(name: &str) -> Result<Sweep, Error> {
+        let nmc_base = || {
+            let mut sim = toml::Table::new();
+            sim.insert("route".into(), toml::Value::String("nmc".into()));
+            let mut base = toml::Table::new();
+            base.insert("sim".into(), toml::Value::Table(sim));
+            base
+        };
+        let sweep = match name {
+            "illumination" => Sweep {
+                name: "illumination".into(),
+                description: "Seed 001 section 3: NMC and fly-by at illumination offsets θ \
+                              from -90° to 90° in 15° steps (26 runs)."
+                    .into(),
+                sets: vec![],
+                base: toml::Table::new(),
+                axes: vec![
+                    Axis {
+                        key: "sim.route".into(),
+                        values: vec!["nmc".into(), "flyby".into()],
+                    },
+                    theta_axis(),
+                ],
+            },
+            "nmc-completion" => Sweep {
+                name: "nmc-completion".into(),
+                description: "Seed 001 Fig. 9: NMC completion from 25 % to 100 % in steps of \
+                              12.5 % against θ from -90° to 90° in 15° steps (91 runs); the \
+                              frame count stays 100, so a shorter arc is sampled more densely."
+                    .into(),
+                sets: vec![],
+                base: nmc_base(),
+                axes: vec![
+                    Axis {
+                        key: "sim.completion".into(),
+                        values: (2..=8)
+                            .map(|i| toml::Value::Float(i as f64 * 0.125))
+                            .collect(),
+                    },
+                    theta_axis(),
+                ],
+            },
+            other => {
+                return Err(Error::Usage(format!(
+                    "no preset `{other}`; the presets are {}",
+                    PRESETS.join(", ")
+                )));
+            }
+        };
+        sweep.check(name)?;
+        Ok(sweep)
+    }
+
+    /// The sweep as TOML (the sweep file format), with a header comment.
+    pub fn to_toml(&self) -> String {
+        let body = toml::to_string(self)
+            .unwrap_or_else(|e| format!("# could not serialize the sweep: {e}\n"));
+        format!(
+            "# asfm sweep file: a base configuration (any config.toml tables under [base]) and\n\
+             # axes; one run per combination of axis values, the first axis varying slowest.\n\
+             # Run it with `asfm sweep --file THIS.toml --out DIR`. See docs/SWEEPS.md.\n\n{body}"
+        )
+    }
+
+    /// The axis values of every run, first axis slowest.
+    pub fn product(&self) -> Vec<Vec<toml::Value>> {
+        let mut out: Vec<Vec<toml::Value>> = vec![vec![]];
+        for axis in &self.axes {
+            out = out
+                .iter()
+                .flat_map(|prefix| {
+                    axis.values.iter().map(move |v| {
+                        let mut row = prefix.clone();
+                        row.push(v.clone());
+                        row
+                    })
+                })
+                .collect();
+        }
+        out
+    }
+
+    /// The name part of each axis: its leaf (`theta_deg`), or the whole key when two axes
+    /// share a leaf.
+    fn name_parts(&self) -> Vec<String> {
+        self.axes
+            .iter()
+            .map(|a| {
+                let shared = self.axes.iter().filter(|b| b.leaf() == a.leaf()).count() > 1;
+                sanitize(if shared { &a.key } else { a.leaf() })
+            })
+            .collect()
+    }
+
+    /// The runs with their resolved configurations.
+    pub fn plan(&self) -> Result<Vec<PlannedRun>, Error> {
+        let base_text = toml::to_string(&self.base)
+            .map_err(|e| config_error(&format!("sweep {} [base]", self.name), e.to_string()))?;
+        let parts = self.name_parts();
+        let mut seen = BTreeMap::new();
+        let mut runs = Vec::new();
+        for (index, values) in self.product().into_iter().enumerate() {
+            let name = parts
+                .iter()
+                .zip(&values)
+                .map(|(p, v)| format!("{p}={}", sanitize(&value_text(v))))
+                .collect::<Vec<_>>()
+                .join("+");
+            if let Some(first) = seen.insert(name.clone(), index) {
+                return Err(Error::Usage(format!(
+                    "sweep {}: runs {first} and {index} both get the folder name `{name}`; \
+                     an axis repeats a value",
+                    self.name
+                )));
+            }
+            let mut sets = self.sets.clone();
+            for (axis, v) in self.axes.iter().zip(&values) {
+                sets.push(format!("{}={v}", axis.key));
+            }
+            let config = Config::resolve(
+                Some(&base_text),
+                &format!("sweep {} run {name}", self.name),
+                &sets,
+            )?;
+            runs.push(PlannedRun {
+                index,
+                name,
+                values,
+                config,
+            });
+        }
+        Ok(runs)
+    }
+
+    fn check(&self, source: &str) -> Result<(), Error> {
+        if self.name.trim().is_empty() || sanitize(&self.name) != self.name {
+            return Err(config_error(
+                source,
+                format!("name `{}`: use letters, digits and . - _ only", self.name),
+            ));
+        }
+        if self.axes.is_empty() {
+            return Err(config_error(source, "a sweep needs at least one [[axis]]"));
+        }
+        for (i, a) in self.axes.iter().enumerate() {
+            if a.values.is_empty() {
+                return Err(config_error(
+                    source,
+                    format!("axis `{}` has no values", a.key),
+                ));
+            }
+            if self.axes[..i].iter().any(|b| b.key == a.key) {
+                return Err(config_error(
+                    source,
+                    format!("axis `{}` appears twice", a.key),
+                ));
+            }
+            if let Some(v) = a
+                .values
+                .iter()
+                .find(|v| matches!(v, toml::Value::Array(_) | toml::Value::Table(_)))
+            {
+                return Err(config_error(
+                    source,
+                    format!("axis `{}`: value {v} is not a scalar", a.key),
+                ));
+            }
+        }
+        self.plan().map(|_| ())
+    }
+}
+
+// ---------------------------------------------------------------- thresholds and the score
+
+/// How a metric is checked against the issue's acceptance threshold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Check {
+    /// value ≤ limit.
+    AtMost(f64),
+    /// value ≥ limit.
+    AtLeast(f64),
+    /// value equals the metric named here (a count against the truth's count).
+    Equals(&'static str),
+    /// value is 1 (a yes/no metric).
+    IsTrue,
+}
+
+/// One acceptance threshold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Threshold {
+    /// The metric key of the evaluation.
+    pub key: &'static str,
+    /// A short label (the seed's symbol).
+    pub label: &'static str,
+    /// The unit, for figure axes ("" when none).
+    pub unit: &'static str,
+    /// The check.
+    pub check: Check,
+}
+
+/// The acceptance thresholds of issue 11 (the default scene must meet every one). They are
+/// also the metrics of the combined [`score`], each normalized as [`Threshold::score`] says.
+pub const THRESHOLDS: [Threshold; 9] = [
+    Threshold {
+        key: "segmentation.misclassification",
+        label: "misclassification",
+        unit: "fraction",
+        check: Check::AtMost(0.05),
+    },
+    Threshold {
+        key: "segmentation.parts_found",
+        label: "parts found",
+        unit: "count",
+        check: Check::Equals("segmentation.parts_truth"),
+    },
+    Threshold {
+        key: "chain.joints_matched",
+        label: "joints matched",
+        unit: "count",
+        check: Check::Equals("chain.joints_truth"),
+    },
+    Threshold {
+        key: "chain.tree_correct",
+        label: "tree correct",
+        unit: "1 = yes",
+        check: Check::IsTrue,
+    },
+    Threshold {
+        key: "reconstruction.e3d",
+        label: "E3D",
+        unit: "fraction",
+        check: Check::AtMost(0.02),
+    },
+    Threshold {
+        key: "joints.axis_error_deg",
+        label: "Eâ",
+        unit: "deg",
+        check: Check::AtMost(2.0),
+    },
+    Threshold {
+        key: "joints.location_error",
+        label: "EJ",
+        unit: "model units",
+        check: Check::AtMost(0.1),
+    },
+    Threshold {
+        key: "joints.angle_range_error_deg",
+        label: "Eφrange",
+        unit: "deg",
+        check: Check::AtMost(2.0),
+    },
+    Threshold {
+        key: "workspace.pgc",
+        label: "Pgc",
+        unit: "fraction",
+        check: Check::AtLeast(0.95),
+    },
+];
+
+impl Threshold {
+    /// Whether the evaluation meets the threshold (a missing metric does not).
+    pub fn passes(&self, eval: &Evaluation) -> bool {
+        let Some(v) = eval.get(self.key) else {
+            return false;
+        };
+        match self.check {
+            Check::AtMost(t) => v <= t,
+            Check::AtLeast(t) => v >= t,
+            Check::Equals(other) => eval.get(other) == Some(v),
+            Check::IsTrue => v == 1.0,
+        }
+    }
+
+    /// The metric normalized to [0, 1], 1 = perfect, 0.5 at the threshold:
+    /// - an error e with limit t (`AtMost`): t / (t + e);
+    /// - a fraction v with limit t (`AtLeast`): the same on the shortfall e = 1 − v with
+    ///   t = 1 − limit;
+    /// - a count against the truth's (`Equals`): 1 / (1 + |found − truth|);
+    /// - yes/no (`IsTrue`): the value, 1 or 0.
+    ///
+    /// A missing metric scores 0.
+    pub fn score(&self, eval: &Evaluation) -> f64 {
+        let Some(v) = eval.get(self.key) else {
+            return 0.0;
+        };
+        let s = match self.check {
+            Check::AtMost(t) => t / (t + v.max(0.0)),
+            Check::AtLeast(l) => {
+                let t = 1.0 - l;
+                t / (t + (1.0 - v).max(0.0))
+            }
+            Check::Equals(other) => match eval.get(other) {
+                Some(truth) => 1.0 / (1.0 + (v - truth).abs()),
+                None => 0.0,
+            },
+            Check::IsTrue => v,
+        };
+        if s.is_finite() {
+            s.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// The threshold as a number for figures (`None` for counts against the truth).
+    pub fn line(&self) -> Option<f64> {
+        match self.check {
+            Check::AtMost(t) | Check::AtLeast(t) => Some(t),
+            Check::Equals(_) => None,
+            Check::IsTrue => Some(1.0),
+        }
+    }
+
+    /// The check as text (`≤ 0.05`).
+    pub fn describe(&self) -> String {
+        match self.check {
+            Check::AtMost(t) => format!("{} ≤ {t}", self.key),
+            Check::AtLeast(t) => format!("{} ≥ {t}", self.key),
+            Check::Equals(o) => format!("{} = {o}", self.key),
+            Check::IsTrue => format!("{} = 1", self.key),
+        }
+    }
+}
+
+/// The combined score of seed 001 Fig. 9: the equally weighted mean of the [`THRESHOLDS`]
+/// metrics, each normalized by [`Threshold::score`]. 1 is perfect; a run that meets every
+/// threshold exactly scores 0.5 (and better runs more).
+pub fn score(eval: &Evaluation) -> f64 {
+    THRESHOLDS.iter().map(|t| t.score(eval)).sum::<f64>() / THRESHOLDS.len() as f64
+}
+
+// ---------------------------------------------------------------- running
+
+/// What became of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// At least one stage was computed in this invocation.
+    Ran,
+    /// Every stage came from the cache.
+    Cached,
+    /// Read back by `--collect`.
+    Collected,
+    /// `--collect` found no evaluation in the run folder.
+    Missing,
+    /// `--collect` found a run folder made with another configuration.
+    Stale,
+    /// The run failed (the error is in the row).
+    Failed,
+}
+
+impl RunStatus {
+    /// The lowercase name of the summary's status column.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunStatus::Ran => "ran",
+            RunStatus::Cached => "cached",
+            RunStatus::Collected => "collected",
+            RunStatus::Missing => "missing",
+            RunStatus::Stale => "stale",
+            RunStatus::Failed => "failed",
+        }
+    }
+}
+
+/// One row of the summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// Position in the sweep.
+    pub index: usize,
+    /// The run folder name under `DIR/runs/`.
+    pub name: String,
+    /// One value per axis.
+    pub values: Vec<toml::Value>,
+    /// What became of it.
+    pub status: RunStatus,
+    /// The evaluation (when the run has one).
+    pub evaluation: Option<Evaluation>,
+    /// Sum of the stages' wall times when they were computed (from manifest.json), seconds.
+    pub run_time_s: Option<f64>,
+    /// Wall time of this run in this invocation, seconds (`None` for `--collect`).
+    pub wall_s: Option<f64>,
+    /// The error of a failed run.
+    pub error: Option<String>,
+}
+
+impl RunResult {
+    /// The thresholds the run fails (`None` without an evaluation).
+    pub fn failed_checks(&self) -> Option<Vec<&'static str>> {
+        let e = self.evaluation.as_ref()?;
+        Some(
+            THRESHOLDS
+                .iter()
+                .filter(|t| !t.passes(e))
+                .map(|t| t.key)
+                .collect(),
+        )
+    }
+
+    /// Whether every threshold holds (`None` without an evaluation).
+    pub fn pass(&self) -> Option<bool> {
+        self.failed_checks().map(|f| f.is_empty())
+    }
+
+    /// The combined score (`None` without an evaluation).
+    pub fn score(&self) -> Option<f64> {
+        self.evaluation.as_ref().map(score)
+    }
+}
+
+/// How to run a sweep.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// The sweep folder.
+    pub out: PathBuf,
+    /// Runs at once (each run's own parallel work shares the global rayon pool), ≥ 1.
+    pub jobs: usize,
+}
+
+/// The folder of a run.
+pub fn run_dir(out: &Path, name: &str) -> PathBuf {
+    out.join("runs").join(name)
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `DIR/sweep.toml`.
+fn write_sweep_file(sweep: &Sweep, out: &Path) -> Result<(), Error> {
+    std::fs::create_dir_all(out).map_err(io_error(out))?;
+    asfm_io::atomic_write(&out.join("sweep.toml"), sweep.to_toml().as_bytes())?;
+    Ok(())
+}
+
+/// The sum of a run folder's stage times (from manifest.json, in its order), seconds.
+fn run_time(dir: &Path) -> Result<f64, Error> {
+    let manifest = Manifest::load(&dir.join("manifest.json"))?;
+    Ok(manifest.stages.values().map(|s| s.time_s).sum())
+}
+
+fn one_run(run: &PlannedRun, out: &Path) -> RunResult {
+    let start = Instant::now();
+    let options = RunOptions {
+        out: run_dir(out, &run.name),
+        ..Default::default()
+    };
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        crate::run(&run.config, &options, &Silent)
+    }));
+    let wall_s = Some(start.elapsed().as_secs_f64());
+    let mut row = RunResult {
+        index: run.index,
+        name: run.name.clone(),
+        values: run.values.clone(),
+        status: RunStatus::Failed,
+        evaluation: None,
+        run_time_s: None,
+        wall_s,
+        error: None,
+    };
+    match result {
+        Ok(Ok(report)) => {
+            let all_cached = report
+                .outcomes
+                .iter()
+                .all(|o| o.status == StageStatus::Cached);
+            row.status = if all_cached {
+                RunStatus::Cached
+            } else {
+                RunStatus::Ran
+            };
+            row.run_time_s = run_time(&options.out).ok();
+            if report.evaluation.is_none() {
+                row.error = Some("the run produced no evaluation".into());
+            }
+            row.evaluation = report.evaluation;
+        }
+        Ok(Err(e)) => row.error = Some(e.to_string()),
+        Err(panic) => {
+            let text = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            row.error = Some(format!("the run panicked: {text}"));
+        }
+    }
+    row
+}
+
+/// Runs every run of the sweep (`options.jobs` at once), then writes the summary and the
+/// figures. `on_done(row, finished, total)` is called as each run finishes, from the worker
+/// thread that ran it. A failed run is a row with status `failed`, not an error of the sweep.
+pub fn run_sweep(
+    sweep: &Sweep,
+    options: &SweepOptions,
+    on_done: &(dyn Fn(&RunResult, usize, usize) + Sync),
+) -> Result<Summary, Error> {
+    let start = Instant::now();
+    let runs = sweep.plan()?;
+    write_sweep_file(sweep, &options.out)?;
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let rows: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; runs.len()]);
+    let jobs = options.jobs.clamp(1, runs.len().max(1));
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(run) = runs.get(i) else { break };
+                    let row = one_run(run, &options.out);
+                    let done = finished.fetch_add(1, Ordering::SeqCst) + 1;
+                    on_done(&row, done, runs.len());
+                    if let Ok(mut rows) = rows.lock() {
+                        rows[i] = Some(row);
+                    }
+                }
+            });
+        }
+    });
+    let rows = rows
+        .into_inner()
+        .map_err(|_| Error::Internal("a sweep worker panicked"))?;
+    let rows: Vec<RunResult> = rows.into_iter().flatten().collect();
+    if rows.len() != runs.len() {
+        return Err(Error::Internal("a sweep run produced no row"));
+    }
+    let summary = Summary {
+        sweep: sweep.clone(),
+        rows,
+        wall_s: Some(start.elapsed().as_secs_f64()),
+        jobs: Some(jobs),
+    };
+    summary.write(&options.out)?;
+    Ok(summary)
+}
+
+/// Quotes a word for a POSIX shell when it needs it.
+fn shell_quote(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "/._-+=,:@".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+/// Writes `DIR/sweep.toml`, every run's `config.toml`, and `jobs_file` with one command per
+/// run, `<asfm> --quiet run --out DIR/runs/<name> --config DIR/runs/<name>/config.toml`, with
+/// absolute paths so that any host that sees the same file system can run any line. Returns
+/// the number of commands.
+pub fn emit_jobs(sweep: &Sweep, out: &Path, asfm: &str, jobs_file: &Path) -> Result<usize, Error> {
+    let runs = sweep.plan()?;
+    write_sweep_file(sweep, out)?;
+    let abs = std::path::absolute(out).map_err(io_error(out))?;
+    let mut lines = String::new();
+    for run in &runs {
+        let dir = run_dir(&abs, &run.name);
+        std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+        let config = dir.join("config.toml");
+        asfm_io::atomic_write(&config, run.config.to_commented_toml().as_bytes())?;
+        lines.push_str(&format!(
+            "{} --quiet run --out {} --config {}\n",
+            shell_quote(asfm),
+            shell_quote(&dir.to_string_lossy()),
+            shell_quote(&config.to_string_lossy()),
+        ));
+    }
+    if let Some(parent) = jobs_file.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io_error(parent))?;
+    }
+    asfm_io::atomic_write(jobs_file, lines.as_bytes())?;
+    Ok(runs.len())
+}
+
+/// Reads a sweep folder made by [`run_sweep`] or [`emit_jobs`] (its `sweep.toml` and the run
+/// folders' evaluation artifacts) and writes the summary and figures.
+pub fn collect(out: &Path) -> Result<Summary, Error> {
+    let path = out.join("sweep.toml");
+    let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+    let sweep = Sweep::parse(&text, &path.to_string_lossy())?;
+    let mut rows = Vec::new();
+    for run in sweep.plan()? {
+        let dir = run_dir(out, &run.name);
+        let mut row = RunResult {
+            index: run.index,
+            name: run.name.clone(),
+            values: run.values.clone(),
+            status: RunStatus::Missing,
+            evaluation: None,
+            run_time_s: None,
+            wall_s: None,
+            error: None,
+        };
+        let eval_path = crate::artifact_path(&dir, "evaluation");
+        if eval_path.exists() {
+            let config_path = dir.join("config.toml");
+            let same = std::fs::read_to_string(&config_path)
+                .ok()
+                .and_then(|t| Config::resolve(Some(&t), "", &[]).ok())
+                .is_some_and(|c| c == run.config);
+            match asfm_io::read_artifact::<Evaluation>(&eval_path) {
+                Ok((_, eval)) => {
+                    row.status = if same {
+                        RunStatus::Collected
+                    } else {
+                        RunStatus::Stale
+                    };
+                    if !same {
+                        row.error = Some(format!(
+                            "{}: made with another configuration than the sweep's",
+                            config_path.display()
+                        ));
+                    }
+                    row.evaluation = Some(eval);
+                    row.run_time_s = Some(run_time(&dir)?);
+                }
+                Err(e) => {
+                    row.status = RunStatus::Failed;
+                    row.error = Some(e.to_string());
+                }
+            }
+        }
+        rows.push(row);
+    }
+    let summary = Summary {
+        sweep,
+        rows,
+        wall_s: None,
+        jobs: None,
+    };
+    summary.write(out)?;
+    Ok(summary)
+}
+
+// ---------------------------------------------------------------- the summary
+
+/// The result of a sweep: one row per run.
+#[derive(Debug, Clone)]
+pub struct Summary {
+    /// The sweep.
+    pub sweep: Sweep,
+    /// One row per run, in sweep order.
+    pub rows: Vec<RunResult>,
+    /// The whole sweep's wall time, seconds (`None` for `--collect`).
+    pub wall_s: Option<f64>,
+    /// The runs at once (`None` for `--collect`).
+    pub jobs: Option<usize>,
+}
+
+/// The fixed columns of summary.csv before the axis keys and the metrics.
+const FIXED: [&str; 7] = [
+    "status",
+    "pass",
+    "failed_checks",
+    "score",
+    "run_time_s",
+    "wall_s",
+    "error",
+];
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| format!("{x}"))
+}
+
+impl Summary {
+    /// Every metric key of any row: the evaluation's keys in [`asfm_metrics::KEYS`] order,
+    /// then the others (timings) sorted.
+    pub fn metric_keys(&self) -> Vec<String> {
+        let mut present = std::collections::BTreeSet::new();
+        for e in self.rows.iter().filter_map(|r| r.evaluation.as_ref()) {
+            present.extend(e.metrics.keys().cloned());
+        }
+        let mut keys: Vec<String> = asfm_metrics::KEYS
+            .iter()
+            .filter(|k| present.contains(**k))
+            .map(|k| k.to_string())
+            .collect();
+        keys.extend(
+            present
+                .into_iter()
+                .filter(|k| !asfm_metrics::KEYS.contains(&k.as_str())),
+        );
+        keys
+    }
+
+    /// summary.csv: `run`, the axis keys, status, pass, failed_checks (`;`-separated),
+    /// score, run_time_s, wall_s, error, then every metric; empty cells for what a run lacks.
+    pub fn csv(&self) -> String {
+        let metrics = self.metric_keys();
+        let mut header: Vec<String> = vec!["run".into()];
+        header.extend(self.sweep.axes.iter().map(|a| a.key.clone()));
+        header.extend(FIXED.iter().map(|s| s.to_string()));
+        header.extend(metrics.iter().cloned());
+        let mut out = header
+            .iter()
+            .map(|h| csv_field(h))
+            .collect::<Vec<_>>()
+            .join(",");
+        out.push('\n');
+        for r in &self.rows {
+            let mut cells: Vec<String> = vec![r.name.clone()];
+            cells.extend(r.values.iter().map(value_text));
+            cells.push(r.status.as_str().into());
+            cells.push(r.pass().map_or(String::new(), |p| p.to_string()));
+            cells.push(r.failed_checks().map_or(String::new(), |f| f.join(";")));
+            cells.push(opt(r.score()));
+            cells.push(opt(r.run_time_s));
+            cells.push(opt(r.wall_s));
+            cells.push(r.error.clone().unwrap_or_default());
+            for k in &metrics {
+                cells.push(opt(r.evaluation.as_ref().and_then(|e| e.get(k))));
+            }
+            out.push_str(
+                &cells
+                    .iter()
+                    .map(|c| csv_field(c))
+                    .collect::<Vec<_>>()
+                    .join(","),
+            );
+            out.push('\n');
+        }
+        out
+    }
+
+    /// summary.json: the sweep, the thresholds, the wall time and one object per run with its
+    /// axis values, status, checks, score, normalized scores, times and nested metrics (as
+    /// evaluation.json).
+    pub fn json(&self) -> serde_json::Value {
+        let runs: Vec<serde_json::Value> = self
+            .rows
+            .iter()
+            .map(|r| {
+                let axes: serde_json::Map<String, serde_json::Value> = self
+                    .sweep
+                    .axes
+                    .iter()
+                    .zip(&r.values)
+                    .map(|(a, v)| (a.key.clone(), value_json(v)))
+                    .collect();
+                let scores: Option<serde_json::Map<String, serde_json::Value>> =
+                    r.evaluation.as_ref().map(|e| {
+                        THRESHOLDS
+                            .iter()
+                            .map(|t| (t.key.to_string(), serde_json::json!(t.score(e))))
+                            .collect()
+                    });
+                serde_json::json!({
+                    "run": r.name,
+                    "dir": format!("runs/{}", r.name),
+                    "axes": axes,
+                    "status": r.status.as_str(),
+                    "pass": r.pass(),
+                    "failed_checks": r.failed_checks(),
+                    "score": r.score(),
+                    "scores": scores,
+                    "run_time_s": r.run_time_s,
+                    "wall_s": r.wall_s,
+                    "error": r.error,
+                    "metrics": r.evaluation.as_ref().map(evaluation_json),
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "name": self.sweep.name,
+            "description": self.sweep.description,
+            "axes": self.sweep.axes.iter().map(|a| serde_json::json!({
+                "key": a.key,
+                "values": a.values.iter().map(value_json).collect::<Vec<_>>(),
+            })).collect::<Vec<_>>(),
+            "sets": self.sweep.sets,
+            "thresholds": THRESHOLDS.iter().map(|t| serde_json::json!({
+                "key": t.key, "label": t.label, "check": t.describe(),
+            })).collect::<Vec<_>>(),
+            "wall_s": self.wall_s,
+            "jobs": self.jobs,
+            "runs": runs,
+        })
+    }
+
+    /// Writes summary.csv, summary.json and figures/ into the sweep folder; returns the
+    /// figure files written.
+    pub fn write(&self, out: &Path) -> Result<Vec<PathBuf>, Error> {
+        std::fs::create_dir_all(out).map_err(io_error(out))?;
+        asfm_io::atomic_write(&out.join("summary.csv"), self.csv().as_bytes())?;
+        let mut json = serde_json::to_vec_pretty(&self.json())
+            .map_err(|_| Error::Internal("the summary does not serialize"))?;
+        json.push(b'\n');
+        asfm_io::atomic_write(&out.join("summary.json"), &json)?;
+        let figures = self.figures()?;
+        let dir = out.join("figures");
+        let mut written = Vec::new();
+        if !figures.is_empty() {
+            std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+        }
+        for (name, fig) in figures {
+            let png = dir.join(format!("{name}.png"));
+            asfm_io::atomic_write(&png, &fig.png)?;
+            asfm_io::atomic_write(&dir.join(format!("{name}.svg")), fig.svg.as_bytes())?;
+            written.push(png);
+        }
+        Ok(written)
+    }
+
+    /// The runs that pass, and the number with an evaluation.
+    pub fn passing(&self) -> (usize, usize) {
+        let evaluated = self.rows.iter().filter(|r| r.evaluation.is_some()).count();
+        let pass = self.rows.iter().filter(|r| r.pass() == Some(true)).count();
+        (pass, evaluated)
+    }
+
+    /// A text table: one line per run with its axis values, status, pass, score and time.
+    pub fn table(&self) -> String {
+        let mut header: Vec<String> = self.sweep.axes.iter().map(|a| a.key.clone()).collect();
+        header.extend(
+            ["status", "pass", "score", "time_s", "fails"]
+                .iter()
+                .map(|s| s.to_string()),
+        );
+        let mut rows: Vec<Vec<String>> = vec![header];
+        for r in &self.rows {
+            let mut cells: Vec<String> = r.values.iter().map(value_text).collect();
+            cells.push(r.status.as_str().into());
+            cells.push(
+                r.pass()
+                    .map_or("-".into(), |p| if p { "yes" } else { "no" }.into()),
+            );
+            cells.push(r.score().map_or("-".into(), |s| format!("{s:.3}")));
+            cells.push(r.run_time_s.map_or("-".into(), |t| format!("{t:.1}")));
+            let fails = match (&r.error, r.failed_checks()) {
+                (Some(e), _) if r.evaluation.is_none() => e.clone(),
+                (_, Some(f)) => THRESHOLDS
+                    .iter()
+                    .filter(|t| f.contains(&t.key))
+                    .map(|t| t.label)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                _ => String::new(),
+            };
+            cells.push(fails);
+            rows.push(cells);
+        }
+        let cols = rows[0].len();
+        let width: Vec<usize> = (0..cols)
+            .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
+            .collect();
+        let mut out = String::new();
+        for r in &rows {
+            let line: Vec<String> = r
+                .iter()
+                .enumerate()
+                .map(|(c, s)| {
+                    let pad = width[c] - s.chars().count();
+                    if c + 1 == cols {
+                        s.clone()
+                    } else {
+                        format!("{s}{}", " ".repeat(pad))
+                    }
+                })
+                .collect();
+            out.push_str(line.join("  ").trim_end());
+            out.push('\n');
+        }
+        out
+    }
+
+    /// The line of a threshold in the figures: its limit, or for a count against the truth the
+    /// true count when every run has the same.
+    fn line(&self, t: &Threshold) -> Option<f64> {
+        if let Check::Equals(other) = t.check {
+            let truths: Vec<Option<f64>> = self
+                .rows
+                .iter()
+                .filter_map(|r| r.evaluation.as_ref().map(|e| e.get(other)))
+                .collect();
+            return match truths.first() {
+                Some(Some(v)) if truths.iter().all(|x| *x == Some(*v)) => Some(*v),
+                _ => None,
+            };
+        }
+        t.line()
+    }
+
+    /// The sweep's figures as (file stem, figure). With a numeric axis x (the last one with
+    /// two or more values): `overview` (the score and every threshold metric in panels) and
+    /// one figure per metric against x, one line per combination of the other axes' values.
+    /// With a second numeric axis y: `score_contour` over (x, y) (one per combination of the
+    /// remaining axes). Nothing when no axis is numeric.
+    pub fn figures(&self) -> Result<Vec<(String, asfm_plot::Figure)>, Error> {
+        let axes = &self.sweep.axes;
+        let numeric: Vec<usize> = (0..axes.len())
+            .filter(|&i| axes[i].is_numeric() && axes[i].values.len() >= 2)
+            .collect();
+        let Some(&xi) = numeric.last() else {
+            return Ok(vec![]);
+        };
+        let plot_err = |e: asfm_plot::Error| Error::Stage {
+            stage: "sweep figures".into(),
+            reason: e.to_string(),
+        };
+        let x_label = axis_label(&axes[xi]);
+        // Series: the other axes' value combinations, in sweep order.
+        let others: Vec<usize> = (0..axes.len()).filter(|&i| i != xi).collect();
+        let series_key = |r: &RunResult| -> Vec<String> {
+            others.iter().map(|&i| value_text(&r.values[i])).collect()
+        };
+        let mut groups: Vec<(Vec<String>, Vec<&RunResult>)> = Vec::new();
+        for r in &self.rows {
+            let k = series_key(r);
+            match groups.iter_mut().find(|g| g.0 == k) {
+                Some(g) => g.1.push(r),
+                None => groups.push((k, vec![r])),
+            }
+        }
+        let varying: Vec<usize> = others
+            .iter()
+            .enumerate()
+            .filter(|(_, i)| axes[**i].values.len() > 1)
+            .map(|(pos, _)| pos)
+            .collect();
+        let series_name = |k: &[String]| -> String {
+            if varying.is_empty() {
+                return self.sweep.name.clone();
+            }
+            varying
+                .iter()
+                .map(|&pos| {
+                    let a = &axes[others[pos]];
+                    if a.is_numeric() {
+                        format!("{}={}", a.leaf(), k[pos])
+                    } else {
+                        k[pos].clone()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let x_of = |r: &RunResult| number(&r.values[xi]).unwrap_or(f64::NAN);
+        let make_panel = |title: String,
+                          key: &str,
+                          y_label: String,
+                          threshold: Option<f64>,
+                          value: &dyn Fn(&RunResult) -> Option<f64>| {
+            asfm_plot::Panel {
+                title,
+                y_label,
+                threshold,
+                integer: is_count(key),
+                series: groups
+                    .iter()
+                    .map(|(k, rows)| asfm_plot::Series {
+                        name: series_name(k),
+                        points: rows
+                            .iter()
+                            .map(|r| (x_of(r), value(r).unwrap_or(f64::NAN)))
+                            .collect(),
+                    })
+                    .collect(),
+            }
+        };
+        let metric =
+            |key: String| move |r: &RunResult| r.evaluation.as_ref().and_then(|e| e.get(&key));
+        let score_panel = make_panel(
+            "combined score (1 = perfect, 0.5 = every threshold just met)".into(),
+            "score",
+            "score".into(),
+            Some(0.5),
+            &|r: &RunResult| r.score(),
+        );
+        let mut panels = vec![score_panel.clone()];
+        for t in &THRESHOLDS {
+            panels.push(make_panel(
+                format!("{} ({})", t.label, t.describe()),
+                t.key,
+                format!("{} ({})", t.key, t.unit),
+                self.line(t),
+                &metric(t.key.to_string()),
+            ));
+        }
+        let mut figures = vec![(
+            "overview".to_string(),
+            asfm_plot::metric_panels(
+                &format!(
+                    "sweep {}: threshold metrics against {}",
+                    self.sweep.name, axes[xi].key
+                ),
+                &x_label,
+                &panels,
+                4,
+            )
+            .map_err(plot_err)?,
+        )];
+        figures.push((
+            "score".into(),
+            asfm_plot::metric_panels("", &x_label, &[score_panel], 1).map_err(plot_err)?,
+        ));
+        let mut keys: Vec<String> = self.metric_keys();
+        keys.push("run_time_s".into());
+        for key in keys {
+            let threshold = THRESHOLDS.iter().find(|t| t.key == key);
+            let value: MetricOf = if key == "run_time_s" {
+                Box::new(|r: &RunResult| r.run_time_s)
+            } else {
+                Box::new(metric(key.clone()))
+            };
+            if !self
+                .rows
+                .iter()
+                .any(|r| value(r).is_some_and(f64::is_finite))
+            {
+                continue;
+            }
+            let title = match threshold {
+                Some(t) => format!("{} against {} ({})", t.label, axes[xi].leaf(), t.describe()),
+                None => format!("{key} against {}", axes[xi].leaf()),
+            };
+            let y_label = match threshold {
+                Some(t) => format!("{key} ({})", t.unit),
+                None if key.ends_with("_s") || key.starts_with("timing_s.") => format!("{key} (s)"),
+                None => key.clone(),
+            };
+            let panel = make_panel(
+                title,
+                &key,
+                y_label,
+                threshold.and_then(|t| self.line(t)),
+                &*value,
+            );
+            figures.push((
+                sanitize(&key).replace('.', "_"),
+                asfm_plot::metric_panels("", &x_label, &[panel], 1).map_err(plot_err)?,
+            ));
+        }
+        // The contour of the score over two numeric axes.
+        if numeric.len() >= 2 {
+            let yi = numeric[numeric.len() - 2];
+            let xs: Vec<f64> = axes[xi].values.iter().filter_map(number).collect();
+            let ys: Vec<f64> = axes[yi].values.iter().filter_map(number).collect();
+            let rest: Vec<usize> = (0..axes.len()).filter(|&i| i != xi && i != yi).collect();
+            let mut combos: Vec<Vec<String>> = Vec::new();
+            for r in &self.rows {
+                let k: Vec<String> = rest.iter().map(|&i| value_text(&r.values[i])).collect();
+                if !combos.contains(&k) {
+                    combos.push(k);
+                }
+            }
+            for combo in combos {
+                let rows: Vec<&RunResult> = self
+                    .rows
+                    .iter()
+                    .filter(|r| {
+                        rest.iter()
+                            .zip(&combo)
+                            .all(|(&i, v)| value_text(&r.values[i]) == *v)
+                    })
+                    .collect();
+                let mut z = vec![vec![f64::NAN; xs.len()]; ys.len()];
+                let mut samples = Vec::new();
+                for r in rows {
+                    let (x, y) = (x_of(r), number(&r.values[yi]).unwrap_or(f64::NAN));
+                    let s = r.score().unwrap_or(f64::NAN);
+                    if let (Some(ix), Some(iy)) = (
+                        xs.iter().position(|v| *v == x),
+                        ys.iter().position(|v| *v == y),
+                    ) {
+                        z[iy][ix] = s;
+                    }
+                    if s.is_finite() {
+                        samples.push((x, y, s));
+                    }
+                }
+                let suffix: String = rest
+                    .iter()
+                    .zip(&combo)
+                    .filter(|(i, _)| axes[**i].values.len() > 1)
+                    .map(|(&i, v)| format!("_{}={}", sanitize(axes[i].leaf()), sanitize(v)))
+                    .collect();
+                let over = format!(
+                    "{} and {}{}",
+                    axes[xi].leaf(),
+                    axes[yi].leaf(),
+                    suffix.replace('_', " ")
+                );
+                let y_label = axis_label(&axes[yi]);
+                let draw = |title: &str, xs: &[f64], ys: &[f64], z: &[Vec<f64>]| {
+                    asfm_plot::contour(
+                        title,
+                        &x_label,
+                        &y_label,
+                        "combined score",
+                        xs,
+                        ys,
+                        z,
+                        &samples,
+                        4,
+                    )
+                    .map_err(plot_err)
+                };
+                let grid = draw(
+                    &format!("combined score of each run over {over}"),
+                    &xs,
+                    &ys,
+                    &z,
+                )?;
+                // The seed's Fig. 9: a 4th-order polynomial fit, the runs as dots.
+                let fitted = match asfm_plot::polynomial_surface(&samples, 4, 61) {
+                    Some(mut fit) => {
+                        for v in fit.z.iter_mut().flatten() {
+                            *v = v.clamp(0.0, 1.0);
+                        }
+                        let order = match fit.degree {
+                            1 => "1st".to_string(),
+                            2 => "2nd".to_string(),
+                            3 => "3rd".to_string(),
+                            d => format!("{d}th"),
+                        };
+                        draw(
+                            &format!("combined score over {over} ({order}-order fit; dots: runs)"),
+                            &fit.xs,
+                            &fit.ys,
+                            &fit.z,
+                        )?
+                    }
+                    None => grid.clone(),
+                };
+                figures.push((format!("score_contour{suffix}"), fitted));
+                figures.push((format!("score_grid{suffix}"), grid));
+            }
+        }
+        Ok(figures)
+    }
+}
+
+/// A metric of a summary row.
+type MetricOf = Box<dyn Fn(&RunResult) -> Option<f64>>;
+
+/// Whether a metric is a count or a yes/no (integer ticks in the figures).
+fn is_count(key: &str) -> bool {
+    [
+        "_found",
+        "_truth",
+        "_matched",
+        "tree_correct",
+        "segmentation.points",
+    ]
+    .iter()
+    .any(|s| key.ends_with(s))
+}
+
+/// The axis label of a swept key, with its unit when the key names one.
+fn axis_label(axis: &Axis) -> String {
+    match axis.key.as_str() {
+        "sim.theta_deg" => "illumination offset θ (deg)".into(),
+        "sim.completion" => "NMC completion (fraction of the ellipse)".into(),
+        k if k.ends_with("_deg") => format!("{k} (deg)"),
+        k if k.ends_with("_px") => format!("{k} (px)"),
+        k if k.ends_with("_s") => format!("{k} (s)"),
+        k => k.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TINY: &str = r#"
+name = "tiny"
+sets = ["sim.frames=20"]
+[base.sim]
+points = 300
+[base.segment]
+k = 7
+[[axis]]
+key = "sim.seed"
+values = [1, 2]
+[[axis]]
+key = "sim.theta_deg"
+values = [-30, 0.5, 30]
+"#;
+
+    #[test]
+    fn product_is_cartesian_first_axis_slowest() {
+        let s = Sweep::parse(TINY, "tiny").unwrap();
+        let p = s.product();
+        assert_eq!(p.len(), 6);
+        let text: Vec<String> = p
+            .iter()
+            .map(|r| r.iter().map(value_text).collect::<Vec<_>>().join(" "))
+            .collect();
+        assert_eq!(text, ["1 -30", "1 0.5", "1 30", "2 -30", "2 0.5", "2 30"]);
+    }
+
+    #[test]
+    fn plan_applies_base_sets_and_axis_values() {
+        let runs = Sweep::parse(TINY, "tiny").unwrap().plan().unwrap();
+        assert_eq!(runs[4].name, "seed=2+theta_deg=0.5");
+        let c = &runs[4].config;
+        assert_eq!((c.sim.seed, c.sim.theta_deg), (2, 0.5));
+        assert_eq!((c.sim.points, c.sim.frames), (300, 20));
+        assert_eq!(c.segment.k, asfm_segment::SegmentCount::Fixed(7));
+        // Nothing else differs from the defaults.
+        let mut d = Config::resolve(None, "d", &["segment.k=7".into()]).unwrap();
+        d.sim.seed = 2;
+        d.sim.theta_deg = 0.5;
+        d.sim.points = 300;
+        d.sim.frames = 20;
+        assert_eq!(*c, d);
+    }
+
+    #[test]
+    fn round_trips_through_its_toml() {
+        for s in [Sweep::parse(TINY, "tiny").unwrap()]
+            .into_iter()
+            .chain(PRESETS.iter().map(|p| Sweep::preset(p).unwrap()))
+        {
+            let again = Sweep::parse(&s.to_toml(), "again").unwrap();
+            assert_eq!(s, again);
+        }
+    }
+
+    #[test]
+    fn presets_have_the_seeds_runs() {
+        use asfm_segment::SegmentCount::Fixed;
+        let illum = Sweep::preset("illumination").unwrap().plan().unwrap();
+        assert_eq!(illum.len(), 26);
+        assert_eq!(illum[0].name, "route=nmc+theta_deg=-90");
+        assert_eq!(illum[25].name, "route=flyby+theta_deg=90");
+        assert_eq!(illum[0].config.segment.k, Fixed(22));
+        assert_eq!(illum[25].config.segment.k, Fixed(10));
+        let compl = Sweep::preset("nmc-completion").unwrap().plan().unwrap();
+        assert_eq!(compl.len(), 7 * 13);
+        assert_eq!(compl[0].config.sim.completion, 0.25);
+        assert_eq!(compl[90].config.sim.completion, 1.0);
+        assert_eq!(compl[90].config.sim.theta_deg, 90.0);
+        assert!(
+            Sweep::preset("nope")
+                .unwrap_err()
+                .to_string()
+                .contains("illumination")
+        );
+    }
+
+    #[test]
+    fn bad_sweeps_name_the_problem() {
+        let e = |t: &str| Sweep::parse(t, "f.toml").unwrap_err().to_string();
+        assert!(
+            e("name = \"x\"\n[[axis]]\nkey = \"sim.nope\"\nvalues = [1]\n").contains("sim.nope")
+        );
+        assert!(
+            e("name = \"x\"\n[[axis]]\nkey = \"sim.seed\"\nvalues = []\n").contains("no values")
+        );
+        assert!(e("name = \"x\"\naxis = []\n").contains("at least one"));
+        assert!(
+            e("name = \"x\"\n[[axis]]\nkey = \"sim.frames\"\nvalues = [0]\n").contains("frames")
+        );
+        assert!(
+            e("name = \"x\"\n[[axis]]\nkey = \"sim.seed\"\nvalues = [1, 1]\n").contains("repeats")
+        );
+        assert!(e("name = \"x y\"\n[[axis]]\nkey = \"sim.seed\"\nvalues = [1]\n").contains("name"));
+        assert!(
+            e("name = \"x\"\nbogus = 1\n[[axis]]\nkey = \"sim.seed\"\nvalues = [1]\n")
+                .contains("bogus")
+        );
+        assert!(e("name = \"x\"\n[base.sim]\npoints = \"many\"\n[[axis]]\nkey = \"sim.seed\"\nvalues = [1]\n").contains("points"));
+    }
+
+    fn eval(pairs: &[(&str, f64)]) -> Evaluation {
+        let mut e = Evaluation::default();
+        for (k, v) in pairs {
+            e.set(k, Some(*v));
+        }
+        e
+    }
+
+    fn perfect() -> Vec<(&'static str, f64)> {
+        vec![
+            ("segmentation.misclassification", 0.0),
+            ("segmentation.parts_found", 6.0),
+            ("segmentation.parts_truth", 6.0),
+            ("chain.joints_matched", 5.0),
+            ("chain.joints_truth", 5.0),
+            ("chain.tree_correct", 1.0),
+            ("reconstruction.e3d", 0.0),
+            ("joints.axis_error_deg", 0.0),
+            ("joints.location_error", 0.0),
+            ("joints.angle_range_error_deg", 0.0),
+            ("workspace.pgc", 1.0),
+        ]
+    }
+
+    #[test]
+    fn score_is_one_when_perfect_and_half_at_every_threshold() {
+        assert_eq!(score(&eval(&perfect())), 1.0);
+        assert!(THRESHOLDS.iter().all(|t| t.passes(&eval(&perfect()))));
+        let at = [
+            ("segmentation.misclassification", 0.05),
+            ("reconstruction.e3d", 0.02),
+            ("joints.axis_error_deg", 2.0),
+            ("joints.location_error", 0.1),
+            ("joints.angle_range_error_deg", 2.0),
+            ("workspace.pgc", 0.95),
+        ];
+        let mut p = perfect();
+        p.retain(|(k, _)| !at.iter().any(|(a, _)| a == k));
+        p.extend(at);
+        let e = eval(&p);
+        for t in THRESHOLDS
+            .iter()
+            .filter(|t| at.iter().any(|(k, _)| *k == t.key))
+        {
+            assert!(
+                (t.score(&e) - 0.5).abs() < 1e-12,
+                "{}: {}",
+                t.key,
+                t.score(&e)
+            );
+            assert!(t.passes(&e), "{} at its threshold passes", t.key);
+        }
+        // One part too many: that check fails and scores 1/2; a missing metric scores 0.
+        let mut p = perfect();
+        p[1].1 = 7.0;
+        p.retain(|(k, _)| *k != "workspace.pgc");
+        let e = eval(&p);
+        let failed: Vec<_> = THRESHOLDS
+            .iter()
+            .filter(|t| !t.passes(&e))
+            .map(|t| t.key)
+            .collect();
+        assert_eq!(failed, ["segmentation.parts_found", "workspace.pgc"]);
+        assert!((score(&e) - (7.0 + 0.5) / 9.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn names_use_full_keys_when_leaves_collide_and_quote_for_the_shell() {
+        let s = Sweep::parse(
+            "name = \"x\"\n[[axis]]\nkey = \"sim.seed\"\nvalues = [1]\n[[axis]]\nkey = \"segment.seed\"\nvalues = [3]\n",
+            "x",
+        )
+        .unwrap();
+        assert_eq!(s.plan().unwrap()[0].name, "sim.seed=1+segment.seed=3");
+        assert_eq!(shell_quote("/a/b=c+d"), "/a/b=c+d");
+        assert_eq!(shell_quote("/a b/it's"), r"'/a b/it'\''s'");
+    }
+}
