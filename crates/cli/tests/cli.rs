@@ -1,49 +1,12 @@
 //! End-to-end tests through the real binary, in temporary run folders.
 
+mod common;
+use common::{asfm, fails, ok};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 /// A reduced scene: fast enough for a test, large enough for every stage to have work.
 const SMALL: [&str; 4] = ["--set", "sim.points=400", "--set", "sim.frames=30"];
-
-fn asfm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_asfm"))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the asfm binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = asfm(args);
-    assert!(
-        out.status.success(),
-        "asfm {args:?} failed ({:?}):\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// Runs asfm expecting failure with exit code 1 and a message; returns stderr.
-fn fails(args: &[&str]) -> String {
-    let out = asfm(args);
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(
-        out.status.code(),
-        Some(1),
-        "asfm {args:?} should exit 1; stderr:\n{stderr}"
-    );
-    assert!(
-        !stderr.contains("panicked"),
-        "asfm {args:?} panicked:\n{stderr}"
-    );
-    assert!(
-        stderr.starts_with("error: "),
-        "asfm {args:?}: no error message:\n{stderr}"
-    );
-    stderr
-}
 
 fn manifest(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()

@@ -1,37 +1,10 @@
 //! `asfm import --mat` on the Hopkins-style fixtures, then `asfm run` (segment in LSA mode,
 //! then factor), and failed imports that write nothing.
 
+mod common;
+use common::{fails, ok};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn asfm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_asfm"))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the asfm binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = asfm(args);
-    assert!(
-        out.status.success(),
-        "asfm {args:?} failed ({:?}):\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// Runs asfm expecting exit code 1 and a one-line error; returns stderr.
-fn fails(args: &[&str]) -> String {
-    let out = asfm(args);
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(1), "asfm {args:?}: {stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(stderr.starts_with("error: "), "{stderr}");
-    stderr
-}
 
 fn fixture(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -1,23 +1,10 @@
 //! sim → `asfm export --format csv` → `asfm import` → `asfm run` gives the same evaluation as
 //! the simulated run (issue 12), through the real binary on a reduced scene.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
+use common::ok;
 
-fn ok(args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_asfm"))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the asfm binary runs");
-    assert!(
-        out.status.success(),
-        "asfm {args:?} failed ({:?}):\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use std::path::Path;
 
 /// Every numeric leaf of a JSON object, by dotted key.
 fn leaves(v: &serde_json::Value, prefix: &str, out: &mut Vec<(String, Option<f64>)>) {

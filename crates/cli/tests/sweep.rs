@@ -1,8 +1,11 @@
 //! `asfm sweep` end to end through the real binary: a 2 × 2 sweep of a reduced scene with
 //! `--jobs 2`, its resumption from the cache, `--emit-jobs` and `--collect`.
 
+mod common;
+use common::{asfm, ok};
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
 /// A reduced scene with cheap stages: the sweep machinery is under test, not the metrics.
 const TINY: &str = r#"
@@ -35,25 +38,6 @@ const RUNS: [&str; 4] = [
     "route=flyby+theta_deg=0",
     "route=flyby+theta_deg=30",
 ];
-
-fn asfm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_asfm"))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the asfm binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = asfm(args);
-    assert!(
-        out.status.success(),
-        "asfm {args:?} failed ({:?}):\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
 
 fn json(path: &Path) -> serde_json::Value {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
