@@ -153,20 +153,7 @@ impl Fitter for RigidFitter<'_> {
         effort: Effort,
         progress: &dyn Progress,
     ) -> Result<RigidBody, String> {
-        let params = match effort {
-            Effort::Trial => self.trial,
-            Effort::Final => self.full,
-        };
-        asfm_rigid::fit_body(
-            self.observations,
-            self.rayspace,
-            component,
-            points,
-            fixed_in_world,
-            params,
-            progress,
-        )
-        .map_err(|e| e.to_string())
+        self.fit_from(component, points, fixed_in_world, &[], effort, progress)
     }
 
     fn fit_from(
