@@ -79,7 +79,7 @@ use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmenta
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 5;
+pub const STAGE_VERSION: u32 = 6;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]
@@ -120,20 +120,27 @@ pub fn trial_rigid_default() -> RigidParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MergeCost {
-    /// Experimental: each side must stay explained. With `c(X on S)` the median over the points
+    /// The default (stage version 6): each side must stay explained. With `c(X on S)` the
+    /// median over the points
     /// S of body X's squared per-point reprojection RMS, the pair merges when both
     /// `c(union on a) / c(a on a)` and `c(union on b) / c(b on b)` are below γc. The log's
     /// `cost_a`, `cost_b` are `c(a on a)`, `c(b on b)`, `cost_union` the larger ratio and
     /// `threshold` γc. Medians ignore a segment's own few foreign points; a small segment a
-    /// wrong union rejects as outliers makes its own side's ratio large.
+    /// wrong union rejects as outliers makes its own side's ratio large. Why the default: the
+    /// seed's test compares the union with the mean of the two costs, so a side that is not
+    /// rigid (a segment mixing two parts) raises its own threshold and merges anywhere; on
+    /// the fly-by (k = 10) such a segment took the arm base into the main body (5 of 6 parts,
+    /// misclassification 21 %), with this test 6 / 6 parts, the true tree and 4.8 %; with
+    /// k = 22 the fly-by meets every threshold of issue 11 (docs/method/merge.md). NMC seeds
+    /// 1-5 give the same merges either way.
     PerSide,
     /// The mean over all points, outliers included, of the squared per-point reprojection RMS
     /// (pixels²). Experimental: the rigid optimizer rejects the points a wrong union cannot
     /// explain as outliers, which hides them from its own cost; counting them keeps a small
     /// moving segment from being swallowed by a large one.
     AllPoints,
-    /// The default (seed 001, issue 7): `asfm_rigid::normalized_cost`, total cost (inliers
-    /// only) per scalar residual, compared with γc × the mean of the two.
+    /// Seed 001 as written: `asfm_rigid::normalized_cost`, total cost (inliers only) per
+    /// scalar residual, compared with γc × the mean of the two.
     Normalized,
 }
 
@@ -171,8 +178,8 @@ pub struct Params {
     pub max_rounds: usize,
     /// Refit every merged component once with [`Params::rigid`] at the end. Default true.
     pub refit_merged: bool,
-    /// The cost the test compares: `normalized` (default, asfm-rigid's), or the experimental
-    /// `per_side` and `all_points`; see [`MergeCost`].
+    /// The cost the test compares: `per_side` (default), the seed's `normalized`, or the
+    /// experimental `all_points`; see [`MergeCost`].
     pub merge_cost: MergeCost,
     /// A union is rejected, whatever its cost, when its fit rejects as outliers more than this
     /// fraction of either side's own inliers, in [0, 1]. Default 0.1. Why: the rigid cost counts
@@ -207,7 +214,7 @@ impl Default for Params {
             distance_frames: 20,
             max_rounds: 100,
             refit_merged: true,
-            merge_cost: MergeCost::Normalized,
+            merge_cost: MergeCost::PerSide,
             max_rejected_fraction: 0.1,
             warm_start: true,
             max_gap_spacings: 4.0,

@@ -114,7 +114,20 @@ fn the_merge_log_explains_every_merge_and_no_pair_is_tried_twice() {
         points: 800,
         ..asfm_sim::Params::default()
     });
-    let (seg, merged) = merge_oracle(&obs, &truth, 3);
+    for cost in [
+        asfm_merge::MergeCost::Normalized,
+        asfm_merge::MergeCost::PerSide,
+    ] {
+        let params = Params {
+            merge_cost: cost,
+            ..Params::default()
+        };
+        let (seg, merged) = merge_oracle_with(&obs, &truth, 3, &params);
+        check_merge_log(&seg, &merged, cost);
+    }
+}
+
+fn check_merge_log(seg: &asfm_types::Segmentation, merged: &Merged, cost: asfm_merge::MergeCost) {
     let merges: Vec<_> = merged
         .log
         .iter()
@@ -130,7 +143,13 @@ fn the_merge_log_explains_every_merge_and_no_pair_is_tried_twice() {
             MergeDecision::Rejected => assert!(t.cost_union >= t.threshold, "{t:?}"),
             MergeDecision::Failed => {}
         }
-        assert!((t.threshold - 2.0 * 0.5 * (t.cost_a + t.cost_b)).abs() < 1e-12);
+        // γc = 2: the seed's threshold is γc × the mean of the two costs, the per-side
+        // test's is γc itself (its cost is the larger of the two sides' ratios).
+        let expected = match cost {
+            asfm_merge::MergeCost::PerSide => 2.0,
+            _ => 2.0 * 0.5 * (t.cost_a + t.cost_b),
+        };
+        assert!((t.threshold - expected).abs() < 1e-12, "{t:?}");
     }
     let mut keys: Vec<_> = merged
         .log
