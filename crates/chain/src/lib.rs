@@ -126,20 +126,7 @@ pub enum Error {
 
 /// The frames both bodies are seen in, with the index of each in either body's lists.
 pub fn common_frames(a: &RigidBody, b: &RigidBody) -> Vec<(usize, usize, usize)> {
-    let (mut i, mut j) = (0, 0);
-    let mut out = Vec::new();
-    while i < a.frames.len() && j < b.frames.len() {
-        match a.frames[i].cmp(&b.frames[j]) {
-            std::cmp::Ordering::Less => i += 1,
-            std::cmp::Ordering::Greater => j += 1,
-            std::cmp::Ordering::Equal => {
-                out.push((a.frames[i], i, j));
-                i += 1;
-                j += 1;
-            }
-        }
-    }
-    out
+    a.common_frames(b)
 }
 
 fn evenly_spaced<T: Copy>(items: &[T], max: usize) -> Vec<T> {

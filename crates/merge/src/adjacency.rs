@@ -90,20 +90,7 @@ impl Adjacency {
 
 /// The frames both bodies are seen in, with the index of each in either body's lists.
 pub fn common_frames(a: &RigidBody, b: &RigidBody) -> Vec<(FrameIdx, usize, usize)> {
-    let (mut i, mut j) = (0, 0);
-    let mut out = Vec::new();
-    while i < a.frames.len() && j < b.frames.len() {
-        match a.frames[i].cmp(&b.frames[j]) {
-            std::cmp::Ordering::Less => i += 1,
-            std::cmp::Ordering::Greater => j += 1,
-            std::cmp::Ordering::Equal => {
-                out.push((a.frames[i], i, j));
-                i += 1;
-                j += 1;
-            }
-        }
-    }
-    out
+    a.common_frames(b)
 }
 
 /// At most `max` entries of `items`, evenly spaced, first and last included.

@@ -43,6 +43,25 @@ pub struct RigidBody {
 }
 
 impl RigidBody {
+    /// The frames this body and `other` are both seen in, as `(frame, index in self.frames,
+    /// index in other.frames)`, increasing (both frame lists are increasing).
+    pub fn common_frames(&self, other: &RigidBody) -> Vec<(FrameIdx, usize, usize)> {
+        let (mut i, mut j) = (0, 0);
+        let mut out = Vec::new();
+        while i < self.frames.len() && j < other.frames.len() {
+            match self.frames[i].cmp(&other.frames[j]) {
+                std::cmp::Ordering::Less => i += 1,
+                std::cmp::Ordering::Greater => j += 1,
+                std::cmp::Ordering::Equal => {
+                    out.push((self.frames[i], i, j));
+                    i += 1;
+                    j += 1;
+                }
+            }
+        }
+        out
+    }
+
     /// The pose at frame `f`, if the body is seen then.
     pub fn pose_at(&self, f: FrameIdx) -> Option<&Iso3> {
         self.frames
