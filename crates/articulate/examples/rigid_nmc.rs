@@ -45,6 +45,7 @@ fn main() {
         segmentation,
         bodies,
         log: Vec::new(),
+        reassigned: Vec::new(),
     };
     let input = asfm_articulate::Input {
         observations: &obs,

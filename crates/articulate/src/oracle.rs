@@ -150,6 +150,7 @@ pub fn from_truth(
             failures: Vec::new(),
         },
         log: Vec::new(),
+        reassigned: Vec::new(),
     };
     Some((merged, chain))
 }

@@ -38,6 +38,7 @@
 //!         main_body: Some(0), method: "example".into() },
 //!     bodies: RigidBodies { bodies: vec![body(0, 0.0), body(1, 1.5), body(2, 3.0)], failures: vec![] },
 //!     log: vec![],
+//!     reassigned: Vec::new(),
 //! };
 //! let obs = asfm_types::Observations { times_s: vec![0.0; 5], cameras: None,
 //!     tracks: asfm_types::TrajectoryMatrix::new(5, 6), point_ids: (0..6).collect(), source: "example".into() };
@@ -368,6 +369,7 @@ mod tests {
                 failures: vec![],
             },
             log: vec![],
+            reassigned: Vec::new(),
         };
         (obs, m)
     }

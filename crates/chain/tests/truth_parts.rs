@@ -46,6 +46,7 @@ fn merged_from_truth(obs: &Observations, truth: &GroundTruth) -> Merged {
             failures: Vec::new(),
         },
         log: Vec::new(),
+        reassigned: Vec::new(),
     }
 }
 

@@ -175,6 +175,14 @@ fn every_artifact_kind_round_trips() {
             threshold: 3.0,
             decision: MergeDecision::Rejected,
         }],
+        reassigned: vec![Reassignment {
+            round: 0,
+            point: 3,
+            from: 1,
+            to: 0,
+            rms_from_px: 4.5,
+            rms_to_px: 0.6,
+        }],
     });
     roundtrip(KinematicChain {
         components: 2,

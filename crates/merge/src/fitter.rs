@@ -54,6 +54,14 @@ pub trait Fitter: Sync {
         None
     }
 
+    /// Point `p`'s track triangulated as a point fixed in `body`, and its reprojection RMS
+    /// (the reassignment after merging, [`crate::reassign`]); `None` when the fitter has no
+    /// tracks and cameras (then nothing is reassigned) or the point cannot be triangulated.
+    fn score_point(&self, body: &RigidBody, p: PointIdx) -> Option<crate::reassign::PointScore> {
+        let _ = (body, p);
+        None
+    }
+
     /// How well `body` explains the subset `points` of its points: the median over them of
     /// the squared per-point reprojection RMS (`point_rms_px`, pixels²); +∞ when none of them
     /// has a finite RMS.
@@ -104,6 +112,18 @@ impl<F: Fitter + ?Sized> Fitter for &F {
     fn normalized_cost(&self, body: &RigidBody) -> f64 {
         (**self).normalized_cost(body)
     }
+
+    fn sighting_count(&self, p: PointIdx) -> Option<usize> {
+        (**self).sighting_count(p)
+    }
+
+    fn score_point(&self, body: &RigidBody, p: PointIdx) -> Option<crate::reassign::PointScore> {
+        (**self).score_point(body, p)
+    }
+
+    fn side_cost(&self, body: &RigidBody, points: &[PointIdx]) -> f64 {
+        (**self).side_cost(body, points)
+    }
 }
 
 /// The asfm-rigid optimizer (seed 001 eq. 5) as a [`Fitter`]: trials with the reduced-effort
@@ -143,6 +163,13 @@ pub fn all_points_cost(body: &RigidBody) -> f64 {
 impl Fitter for RigidFitter<'_> {
     fn sighting_count(&self, p: PointIdx) -> Option<usize> {
         (p < self.observations.points()).then(|| self.observations.tracks.track_len(p))
+    }
+
+    fn score_point(&self, body: &RigidBody, p: PointIdx) -> Option<crate::reassign::PointScore> {
+        let cameras = self.observations.cameras.as_deref()?;
+        (p < self.observations.points())
+            .then(|| crate::reassign::score_point(self.observations, cameras, body, p))
+            .flatten()
     }
 
     fn fit(

@@ -71,6 +71,7 @@
 pub mod adjacency;
 pub mod fitter;
 mod process;
+pub mod reassign;
 
 pub use fitter::{Effort, Fitter};
 pub use process::merge_with;
@@ -79,7 +80,7 @@ use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmenta
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 6;
+pub const STAGE_VERSION: u32 = 8;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]
@@ -198,6 +199,23 @@ pub struct Params {
     /// the question a trial asks is "does b move with a?", and a start at a's (or b's)
     /// motion answers it in a few iterations (docs/method/merge.md has the timings).
     pub warm_start: bool,
+    /// Rounds of point reassignment after merging ([`reassign`]): every point poorly explained
+    /// by its component moves to the component whose motion explains it clearly better, and
+    /// the changed components are refitted. 0 turns it off. Default 3.
+    pub reassign_rounds: usize,
+    /// A point is a candidate to move when its residual scale under its own component
+    /// ([`reassign::PointScore`]) is above this many times the component's median. Unitless,
+    /// > 0. Default 1.5.
+    pub reassign_outlier_factor: f64,
+    /// ... and it moves when another component's is below this fraction of its own, in
+    /// (0, 1]. Default 0.6.
+    pub reassign_ratio: f64,
+    /// Points with fewer sightings are never moved (their residual scale says too little),
+    /// ≥ 2. Default 6.
+    pub reassign_min_sightings: usize,
+    /// ... over at least this share of its sightings (the frames the other component has a
+    /// pose for), in (0, 1]. Default 0.9.
+    pub reassign_min_coverage: f64,
     /// The full rigid-body parameters (final refits). Default: asfm-rigid's defaults.
     pub rigid: RigidParams,
     /// The reduced-effort rigid-body parameters of the merge trials. Default: asfm-rigid's
@@ -218,6 +236,11 @@ impl Default for Params {
             max_rejected_fraction: 0.1,
             warm_start: true,
             max_gap_spacings: 4.0,
+            reassign_rounds: 3,
+            reassign_outlier_factor: 1.5,
+            reassign_ratio: 0.6,
+            reassign_min_sightings: 6,
+            reassign_min_coverage: 0.9,
             rigid: RigidParams::default(),
             trial_rigid: trial_rigid_default(),
         }
@@ -250,6 +273,29 @@ impl Params {
                     "must be > 0 (inf to try every pair), is {}",
                     self.max_gap_spacings
                 ),
+            ));
+        }
+        if !(self.reassign_outlier_factor.is_finite() && self.reassign_outlier_factor > 0.0) {
+            return Err(bad(
+                "reassign_outlier_factor",
+                format!(
+                    "must be a positive finite factor, is {}",
+                    self.reassign_outlier_factor
+                ),
+            ));
+        }
+        for (field, v) in [
+            ("reassign_ratio", self.reassign_ratio),
+            ("reassign_min_coverage", self.reassign_min_coverage),
+        ] {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(bad(field, format!("must be in (0, 1], is {v}")));
+            }
+        }
+        if self.reassign_min_sightings < 2 {
+            return Err(bad(
+                "reassign_min_sightings",
+                format!("must be at least 2, is {}", self.reassign_min_sightings),
             ));
         }
         if !(self.gamma_c.is_finite() && self.gamma_c > 0.0) {

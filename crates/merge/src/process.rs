@@ -345,11 +345,13 @@ pub fn merge_with(
         comps = next;
     }
 
+    let (reassigned, refitted) = reassign_points(&mut comps, params, fitter, progress);
+
     // Final refit of the unions with the full parameter set; a failed refit keeps the trial
     // body, which already passed the merge test.
     if params.refit_merged {
         let multi: Vec<usize> = (0..comps.len())
-            .filter(|&i| comps[i].segments.len() > 1)
+            .filter(|&i| comps[i].segments.len() > 1 && !refitted[i])
             .collect();
         progress.start("merge: refit unions", multi.len() as u64);
         let refits: Vec<Option<RigidBody>> = multi
@@ -415,5 +417,150 @@ pub fn merge_with(
             failures: Vec::new(),
         },
         log,
+        reassigned,
     })
+}
+
+/// The median of finite values (+∞ when there is none); sorts `v`.
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::INFINITY;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The fewest points a component keeps: the reassignment never empties a rigid body.
+const MIN_COMPONENT_POINTS: usize = 4;
+
+/// Moves poorly explained points to the component whose motion explains them clearly better
+/// ([`crate::reassign`]) and refits the changed components with the full parameters, for up
+/// to `reassign_rounds` rounds. Returns the moves and which components were refitted. A round
+/// whose refits do not all succeed is undone and ends the reassignment.
+fn reassign_points(
+    comps: &mut [Component],
+    params: &Params,
+    fitter: &dyn Fitter,
+    progress: &dyn Progress,
+) -> (Vec<asfm_types::Reassignment>, Vec<bool>) {
+    let mut moves_done = Vec::new();
+    let mut refitted = vec![false; comps.len()];
+    for round in 0..params.reassign_rounds {
+        let candidates: Vec<(usize, PointIdx)> = comps
+            .iter()
+            .enumerate()
+            .flat_map(|(ci, c)| c.points.iter().map(move |&p| (ci, p)))
+            .collect();
+        progress.start(
+            &format!("merge: reassign points, round {round}"),
+            candidates.len() as u64,
+        );
+        let own: Vec<Option<crate::reassign::PointScore>> = candidates
+            .par_iter()
+            .map(|&(ci, p)| {
+                fitter
+                    .score_point(&comps[ci].body, p)
+                    .filter(|s| s.sightings >= params.reassign_min_sightings)
+            })
+            .collect();
+        let mut scales: Vec<Vec<f64>> = vec![Vec::new(); comps.len()];
+        for (&(ci, _), score) in candidates.iter().zip(&own) {
+            if let Some(s) = score {
+                scales[ci].push(s.rms_px);
+            }
+        }
+        let medians: Vec<f64> = scales.iter_mut().map(|v| median(v)).collect();
+        let proposals: Vec<Option<asfm_types::Reassignment>> = candidates
+            .par_iter()
+            .zip(&own)
+            .map(|(&(ci, p), own)| {
+                progress.advance(1);
+                let own = (*own)?;
+                if own.rms_px <= params.reassign_outlier_factor * medians[ci] {
+                    return None;
+                }
+                let others: Vec<(usize, crate::reassign::PointScore)> = (0..comps.len())
+                    .filter(|&cj| cj != ci)
+                    .filter_map(|cj| fitter.score_point(&comps[cj].body, p).map(|s| (cj, s)))
+                    .collect();
+                let to = crate::reassign::best_move(
+                    Some(own),
+                    medians[ci],
+                    &others,
+                    params.reassign_outlier_factor,
+                    params.reassign_ratio,
+                    params.reassign_min_coverage,
+                )?;
+                let rms_to_px = others.iter().find(|(c, _)| *c == to)?.1.rms_px;
+                Some(asfm_types::Reassignment {
+                    round: round as u32,
+                    point: p,
+                    from: ci,
+                    to,
+                    rms_from_px: own.rms_px,
+                    rms_to_px,
+                })
+            })
+            .collect();
+        progress.finish();
+        let mut sizes: Vec<usize> = comps.iter().map(|c| c.points.len()).collect();
+        let mut moves = Vec::new();
+        for m in proposals.into_iter().flatten() {
+            if sizes[m.from] > MIN_COMPONENT_POINTS {
+                sizes[m.from] -= 1;
+                sizes[m.to] += 1;
+                moves.push(m);
+            }
+        }
+        if moves.is_empty() {
+            break;
+        }
+        let mut new_points: Vec<Vec<PointIdx>> = comps.iter().map(|c| c.points.clone()).collect();
+        for m in &moves {
+            new_points[m.from].retain(|&p| p != m.point);
+            new_points[m.to].push(m.point);
+        }
+        let changed: Vec<usize> = (0..comps.len())
+            .filter(|&i| {
+                new_points[i].len() != comps[i].points.len()
+                    || moves.iter().any(|m| m.from == i || m.to == i)
+            })
+            .collect();
+        for pts in &mut new_points {
+            pts.sort_unstable();
+        }
+        progress.start("merge: refit after reassignment", changed.len() as u64);
+        let refits: Vec<Option<RigidBody>> = changed
+            .par_iter()
+            .map(|&i| {
+                let c = &comps[i];
+                let start = [&c.body];
+                let out = fitter
+                    .fit_from(
+                        i,
+                        &new_points[i],
+                        c.fixed,
+                        &start,
+                        Effort::Final,
+                        &asfm_types::NoProgress,
+                    )
+                    .ok();
+                progress.advance(1);
+                out
+            })
+            .collect();
+        progress.finish();
+        if refits.iter().any(Option::is_none) {
+            break;
+        }
+        for (&i, body) in changed.iter().zip(refits) {
+            let Some(body) = body else { continue };
+            comps[i].points = std::mem::take(&mut new_points[i]);
+            comps[i].cost = own_cost(fitter, params, &body, &comps[i].points);
+            comps[i].body = body;
+            refitted[i] = true;
+        }
+        moves_done.extend(moves);
+    }
+    (moves_done, refitted)
 }

@@ -285,3 +285,83 @@ fn the_per_side_test_also_merges_the_pieces_back_to_the_six_parts() {
     let diffs = tree_differences(&chain, &merged.segmentation, &truth);
     assert!(diffs.is_empty(), "tree differs: {diffs:?}");
 }
+
+#[test]
+fn points_of_another_part_inside_a_segment_move_back_to_their_part() {
+    let (obs, truth) = scene(&asfm_sim::Params {
+        frames: 50,
+        points: 1200,
+        ..asfm_sim::Params::default()
+    });
+    let mut seg = oversegment(&obs, &truth, 2);
+    // Twelve panel_1 points labeled as the main body's first piece: a mixed segment.
+    let panel = truth
+        .parts
+        .iter()
+        .position(|p| p.name == "panel_1")
+        .unwrap();
+    let main_piece = seg.main_body.unwrap();
+    let foreign: Vec<usize> = (0..obs.points())
+        .filter(|&p| truth.point_part[p] == panel && seg.labels[p].is_some())
+        .filter(|&p| obs.tracks.track_len(p) >= 10)
+        .step_by(7)
+        .take(12)
+        .collect();
+    assert_eq!(foreign.len(), 12);
+    for &p in &foreign {
+        seg.labels[p] = Some(main_piece);
+    }
+    let before = misclassification(&seg, &truth);
+    let rigid = oracle_bodies(&obs, &truth, &seg);
+    let fitter = TruthFitter {
+        obs: &obs,
+        truth: &truth,
+        floor: 1e-4,
+    };
+    let rs = empty_rayspace();
+    let input = asfm_merge::Input {
+        observations: &obs,
+        rayspace: &rs,
+        segmentation: &seg,
+        rigid: &rigid,
+    };
+    let merged = run_with_fitter(&input, &Params::default(), &fitter, &NoProgress).unwrap();
+    merged.validate().unwrap();
+    let labels = &merged.segmentation.labels;
+    let panel_component = majority_parts(&merged.segmentation, &truth)
+        .iter()
+        .position(|m| *m == Some(panel))
+        .expect("a panel_1 component");
+    for &p in &foreign {
+        assert_eq!(labels[p], Some(panel_component), "point {p} stayed foreign");
+        assert!(
+            merged
+                .reassigned
+                .iter()
+                .any(|r| r.point == p && r.to == panel_component),
+            "point {p}: no reassignment logged"
+        );
+    }
+    // Nothing else moved: every other logged move would be a true part's point leaving it.
+    assert_eq!(
+        merged.reassigned.len(),
+        foreign.len(),
+        "{:?}",
+        merged.reassigned
+    );
+    let after = misclassification(&merged.segmentation, &truth);
+    assert!(after < before, "misclassification {before} -> {after}");
+
+    // Turned off, the mixed segment keeps them.
+    let off = Params {
+        reassign_rounds: 0,
+        ..Params::default()
+    };
+    let kept = run_with_fitter(&input, &off, &fitter, &NoProgress).unwrap();
+    assert!(kept.reassigned.is_empty());
+    assert!(
+        foreign
+            .iter()
+            .all(|&p| kept.segmentation.labels[p] != Some(panel_component))
+    );
+}

@@ -100,6 +100,7 @@ pub fn oracle_merged(truth: &GroundTruth, observations: &Observations) -> Result
         segmentation: oracle_segmentation(truth),
         bodies: oracle_rigid(truth, observations)?,
         log: Vec::new(),
+        reassigned: Vec::new(),
     })
 }
 

@@ -53,6 +53,27 @@ pub struct Merged {
     pub bodies: RigidBodies,
     /// Every trial, in order.
     pub log: Vec<MergeTrial>,
+    /// The points moved between components after merging, in order.
+    #[serde(default)]
+    pub reassigned: Vec<Reassignment>,
+}
+
+/// One point moved by the reassignment after merging: it reprojected poorly under its own
+/// component's motion and clearly better under another's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Reassignment {
+    /// Reassignment round (0-based).
+    pub round: u32,
+    /// The track (trajectory-matrix column).
+    pub point: usize,
+    /// The component it left (index in the merged segmentation).
+    pub from: usize,
+    /// The component it joined.
+    pub to: usize,
+    /// Its reprojection RMS under `from`'s motion, pixels.
+    pub rms_from_px: f64,
+    /// Its reprojection RMS under `to`'s motion, pixels.
+    pub rms_to_px: f64,
 }
 
 impl Artifact for Merged {

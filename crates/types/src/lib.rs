@@ -49,7 +49,7 @@ pub mod rigid;
 pub mod segmentation;
 pub mod truth;
 
-pub use chain::{ChainEdge, KinematicChain, MergeDecision, MergeTrial, Merged};
+pub use chain::{ChainEdge, KinematicChain, MergeDecision, MergeTrial, Merged, Reassignment};
 pub use evaluation::Evaluation;
 pub use factor::{Factorization, SegmentFactorization};
 pub use ids::{FrameIdx, JointIdx, PartIdx, PointIdx, SegmentIdx};

@@ -221,6 +221,14 @@ impl Fitter for TruthFitter<'_> {
         Ok(body)
     }
 
+    fn score_point(
+        &self,
+        body: &RigidBody,
+        p: PointIdx,
+    ) -> Option<asfm_merge::reassign::PointScore> {
+        asfm_merge::reassign::score_point(self.obs, self.obs.cameras.as_deref()?, body, p)
+    }
+
     fn normalized_cost(&self, body: &RigidBody) -> f64 {
         let mut sum = 0.0;
         let mut count = 0usize;

@@ -1,0 +1,170 @@
+//! Point reassignment after merging (ours; the seed stops at the merge).
+//!
+//! A segment that mixes two parts keeps its foreign points through the merge: the union test
+//! asks whether two segments move together, not whether every point of a segment moves with
+//! it. Once the components are fitted, every point can be asked the question directly: under
+//! which component's motion does its track reproject best? A point is triangulated in each
+//! candidate body's frame from its sightings (the linear ray-distance solve of seed 001 eqs.
+//! 3-4, written in the body frame through the body's per-frame pose, then reweighted once by
+//! depth so it approximates the image error), and its reprojection RMS under that body is the
+//! score. It moves only when it is poorly explained by its own component (residual scale above
+//! `outlier_factor` × the component's median) and another component explains it clearly better
+//! (below `ratio` × its own); points near a joint, which both sides explain, and points seen
+//! too few times to tell, stay where they are.
+
+use asfm_types::geom::{P3, V3};
+use asfm_types::{Camera, FrameIdx, Observations, PointIdx, RigidBody};
+use nalgebra::Matrix3;
+
+/// A point's reprojection error under one body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointScore {
+    /// The residual scale over the sightings the body has a pose for, pixels:
+    /// `sqrt(SSR / (2n − 3))` for `n` sightings (3 of the 2n residuals are spent on the
+    /// triangulated point, so a point seen twice is not scored as perfect).
+    pub rms_px: f64,
+    /// The share of the point's sightings the body has a pose for, in [0, 1].
+    pub coverage: f64,
+    /// How many sightings were scored.
+    pub sightings: usize,
+}
+
+/// Triangulates track `p` as a point fixed in `body` and returns its reprojection RMS; `None`
+/// when fewer than two sightings fall in the body's frames, the rays are parallel, or the
+/// point lands behind a camera.
+pub fn score_point(
+    observations: &Observations,
+    cameras: &[Camera],
+    body: &RigidBody,
+    p: PointIdx,
+) -> Option<PointScore> {
+    let track = observations.tracks.track(p);
+    if track.is_empty() {
+        return None;
+    }
+    let covered: Vec<(FrameIdx, [f64; 2])> = track
+        .iter()
+        .copied()
+        .filter(|(f, _)| *f < cameras.len() && body.pose_at(*f).is_some())
+        .collect();
+    if covered.len() < 2 {
+        return None;
+    }
+    // Rays in the body frame: origin o_f = body_from_w · C_f, direction d_f.
+    let rays: Vec<(P3, V3)> = covered
+        .iter()
+        .filter_map(|(f, uv)| {
+            let body_from_w = body.pose_at(*f)?.inverse();
+            let cam = &cameras[*f];
+            Some((
+                body_from_w * cam.center_in_w(),
+                body_from_w.rotation * cam.ray_in_w(*uv),
+            ))
+        })
+        .collect();
+    let solve = |weights: &[f64]| -> Option<P3> {
+        let mut a = Matrix3::zeros();
+        let mut b = V3::zeros();
+        for ((o, d), w) in rays.iter().zip(weights) {
+            let proj = Matrix3::identity() - d * d.transpose();
+            a += *w * proj;
+            b += *w * (proj * o.coords);
+        }
+        a.try_inverse().map(|inv| P3::from(inv * b))
+    };
+    let mut x = solve(&vec![1.0; rays.len()])?;
+    // One reweighting by inverse squared depth turns the ray distance into an angle.
+    let weights: Vec<f64> = rays
+        .iter()
+        .map(|(o, d)| {
+            let depth = (x - o).dot(d);
+            if depth > 0.0 {
+                1.0 / (depth * depth)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    if weights.iter().all(|w| *w == 0.0) {
+        return None;
+    }
+    x = solve(&weights)?;
+    let mut sum = 0.0;
+    for (f, uv) in &covered {
+        let w_from_body = body.pose_at(*f)?;
+        let seen = cameras[*f].project(&(w_from_body * x))?;
+        sum += (seen[0] - uv[0]).powi(2) + (seen[1] - uv[1]).powi(2);
+    }
+    Some(PointScore {
+        rms_px: (sum / (2 * covered.len() - 3) as f64).sqrt(),
+        coverage: covered.len() as f64 / track.len() as f64,
+        sightings: covered.len(),
+    })
+}
+
+/// The decision rule for one point, given its score under its own component and under the
+/// others (`(component, score)`): the component it should move to, if any.
+pub fn best_move(
+    own: Option<PointScore>,
+    own_median_rms_px: f64,
+    others: &[(usize, PointScore)],
+    outlier_factor: f64,
+    ratio: f64,
+    min_coverage: f64,
+) -> Option<usize> {
+    let own_rms = own.map_or(f64::INFINITY, |s| s.rms_px);
+    if own_rms.is_finite() && own_rms <= outlier_factor * own_median_rms_px {
+        return None;
+    }
+    others
+        .iter()
+        .filter(|(_, s)| s.coverage >= min_coverage && s.rms_px.is_finite())
+        .min_by(|x, y| x.1.rms_px.total_cmp(&y.1.rms_px).then(x.0.cmp(&y.0)))
+        .filter(|(_, s)| s.rms_px < ratio * own_rms)
+        .map(|(c, _)| *c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn score(rms_px: f64) -> PointScore {
+        PointScore {
+            rms_px,
+            coverage: 1.0,
+            sightings: 20,
+        }
+    }
+
+    #[test]
+    fn a_well_explained_point_stays() {
+        assert_eq!(
+            best_move(Some(score(0.8)), 0.5, &[(1, score(0.1))], 3.0, 0.5, 0.9),
+            None
+        );
+    }
+
+    #[test]
+    fn a_poorly_explained_point_moves_to_the_clearly_better_body() {
+        let others = [(1, score(3.0)), (2, score(0.6)), (3, score(0.6))];
+        assert_eq!(
+            best_move(Some(score(4.0)), 0.5, &others, 3.0, 0.5, 0.9),
+            Some(2)
+        );
+        // Not clearly better: stays.
+        assert_eq!(
+            best_move(Some(score(4.0)), 0.5, &[(1, score(2.5))], 3.0, 0.5, 0.9),
+            None
+        );
+        // Better, but seen by that body in too few of its frames: stays.
+        let thin = PointScore {
+            rms_px: 0.5,
+            coverage: 0.5,
+            sightings: 10,
+        };
+        assert_eq!(
+            best_move(Some(score(4.0)), 0.5, &[(1, thin)], 3.0, 0.5, 0.9),
+            None
+        );
+    }
+}
