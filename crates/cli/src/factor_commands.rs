@@ -103,20 +103,86 @@ pub struct HandArgs {
     /// Read angles without projecting each joint's rotation onto its 1 or 2 axes.
     #[arg(long)]
     pub no_projection: bool,
+    /// Metric upgrade of every part: the seed's orthonormality constraints (with the root's
+    /// per-frame scale shared by all parts), or an affine alignment to the calibrated model.
+    #[arg(long, value_enum, default_value = "orthonormality")]
+    pub metric: HandMetric,
+    /// Articulated refinement after the hierarchical factorization (ours): off (the seed's
+    /// result alone), over every joint's full rotation, or over the joint angles.
+    #[arg(long, value_enum, default_value = "rotations")]
+    pub refine: HandRefine,
+    /// Back-face self-occlusion of the feature points (holes filled by the missing-data solver).
+    #[arg(long)]
+    pub occlusion: bool,
+    /// Feature points per part (≥ 4).
+    #[arg(long, default_value_t = 12)]
+    pub points_per_part: usize,
     /// Write hand.json and the Fig. 6 plot here.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
+/// `asfm hand --metric`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum HandMetric {
+    /// Seed 000 appendix eqs. 26-36.
+    Orthonormality,
+    /// Affine alignment of each part's shape to the calibrated model.
+    Model,
+}
+
+/// `asfm hand --refine`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum HandRefine {
+    /// No refinement.
+    Off,
+    /// Over every joint's full relative rotation.
+    Rotations,
+    /// Over the joint angles of the kinematic model.
+    JointAngles,
+}
+
 /// `asfm hand`: the seed 000 experiment and its Table 2.
 pub fn hand(args: HandArgs) -> Result<()> {
-    let report =
-        asfm_factor::hand_experiment(args.noise, args.frames, args.seed, !args.no_projection)?;
+    let params = asfm_factor::hand::HandParams {
+        noise_px: args.noise,
+        frames: args.frames,
+        seed: args.seed,
+        self_occlusion: args.occlusion,
+        points_per_part: args.points_per_part,
+        ..Default::default()
+    };
+    let hp = asfm_factor::HierarchyParams {
+        metric: match args.metric {
+            HandMetric::Orthonormality => asfm_factor::MetricFrom::Orthonormality,
+            HandMetric::Model => asfm_factor::MetricFrom::Model,
+        },
+        refine: asfm_factor::RefineParams {
+            mode: match args.refine {
+                HandRefine::Off => asfm_factor::Refine::Off,
+                HandRefine::Rotations => asfm_factor::Refine::Rotations,
+                HandRefine::JointAngles => asfm_factor::Refine::JointAngles,
+            },
+            ..Default::default()
+        },
+        missing: asfm_factor::LowRankParams {
+            restarts: 5,
+            seed: args.seed,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let report = asfm_factor::hand::hand_experiment_params(&params, &hp, !args.no_projection)?;
     println!(
-        "hand: σ = {} px, {} frames, seed {}, DOF projection {}",
+        "hand: σ = {} px, {} frames, seed {}, {} points/part, self-occlusion {}, metric {:?}, \
+         refine {:?}, DOF projection {}",
         args.noise,
         args.frames,
         args.seed,
+        args.points_per_part,
+        if args.occlusion { "on" } else { "off" },
+        report.metric,
+        report.refine,
         if args.no_projection { "off" } else { "on" }
     );
     println!(
@@ -129,7 +195,14 @@ pub fn hand(args: HandArgs) -> Result<()> {
             a.finger, a.angle, a.rmse_deg, a.std_deg, a.rom_deg, a.rrmse
         );
     }
-    println!("reprojection rms: {:.3} px", report.reprojection_rms_px);
+    println!(
+        "reprojection rms: {:.3} px (hierarchical factorization alone: {:.3} px{})",
+        report.reprojection_rms_px,
+        report.factorization_rms_px,
+        report.expected_rms_px.map_or(String::new(), |e| format!(
+            "; σ·sqrt((n − d)/n) for the refined model: {e:.3} px"
+        ))
+    );
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir)?;
         let mut fingers = serde_json::Map::new();
@@ -139,6 +212,21 @@ pub fn hand(args: HandArgs) -> Result<()> {
                 .or_insert_with(|| serde_json::json!({}));
             entry[a.angle.as_str()] = serde_json::json!({"rmse_deg": a.rmse_deg, "std_deg": a.std_deg, "rom_deg": a.rom_deg, "rrmse": a.rrmse});
         }
+        fingers.insert(
+            "run".into(),
+            serde_json::json!({
+                "noise_px": report.noise_px,
+                "frames": report.frames,
+                "seed": report.seed,
+                "project_dof": report.project_dof,
+                "self_occlusion": report.self_occlusion,
+                "metric": report.metric,
+                "refine": report.refine,
+                "reprojection_rms_px": report.reprojection_rms_px,
+                "factorization_rms_px": report.factorization_rms_px,
+                "expected_rms_px": report.expected_rms_px,
+            }),
+        );
         asfm_io::atomic_write(
             &dir.join("hand.json"),
             serde_json::to_string_pretty(&fingers)?.as_bytes(),

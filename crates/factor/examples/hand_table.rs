@@ -1,8 +1,9 @@
-//! Prints seed 000's Table 2 for the simulated hand:
-//! `cargo run -p asfm-factor --example hand_table -- [noise_px] [points_per_part] [seed]
-//! [index angle to list per frame | -] [occlusion 0/1] [orthonormality 0/1]`.
+//! Prints the index-finger rows of seed 000's Table 2 for the simulated hand over the metric
+//! upgrades and refinement modes:
+//! `cargo run --release -p asfm-factor --example hand_table -- [noise_px] [seed] [occlusion 0/1]
+//! [points_per_part]`.
 use asfm_factor::hand::hand_experiment_params;
-use asfm_factor::{HierarchyParams, MetricFrom};
+use asfm_factor::{HierarchyParams, MetricFrom, Refine, RefineParams};
 use asfm_sim::hand::HandParams;
 
 fn main() {
@@ -10,53 +11,67 @@ fn main() {
     let arg = |i: usize, d: f64| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
     let params = HandParams {
         noise_px: arg(1, 0.5),
-        points_per_part: arg(2, 8.0) as usize,
-        seed: arg(3, 0.0) as u64,
-        self_occlusion: arg(5, 0.0) > 0.0,
+        seed: arg(2, 0.0) as u64,
+        self_occlusion: arg(3, 0.0) > 0.0,
+        points_per_part: arg(4, 12.0) as usize,
         ..HandParams::default()
     };
-    let hp = HierarchyParams {
-        metric: if arg(6, 0.0) > 0.0 {
-            MetricFrom::Orthonormality
-        } else {
-            MetricFrom::Model
-        },
-        ..HierarchyParams::default()
-    };
     println!(
-        "metric upgrade: {:?}, self-occlusion: {}",
-        hp.metric, params.self_occlusion
+        "σ = {} px, seed {}, self-occlusion {}, {} points/part",
+        params.noise_px, params.seed, params.self_occlusion, params.points_per_part
     );
-    for project in [false, true] {
-        match hand_experiment_params(&params, &hp, project) {
-            Ok(rep) => {
-                println!(
-                    "σ = {} px, {} points/part, seed {}, project_dof = {project}: reprojection {:.3} px",
-                    params.noise_px, params.points_per_part, params.seed, rep.reprojection_rms_px
-                );
-                println!(
-                    "{:8} {:14} {:>8} {:>8} {:>8} {:>8}",
-                    "finger", "angle", "RMSE", "std", "ROM", "rrmse"
-                );
-                for a in &rep.angles {
-                    println!(
-                        "{:8} {:14} {:8.3} {:8.3} {:8.2} {:7.2}%",
-                        a.finger,
-                        a.angle,
-                        a.rmse_deg,
-                        a.std_deg,
-                        a.rom_deg,
-                        100.0 * a.rrmse
-                    );
+    println!(
+        "{:15} {:12} {:7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>9}",
+        "metric",
+        "refine",
+        "project",
+        "MCPA",
+        "MCPF",
+        "PIPF",
+        "DIPF",
+        "all21",
+        "rms",
+        "fact",
+        "expected"
+    );
+    for metric in [MetricFrom::Orthonormality, MetricFrom::Model] {
+        for mode in [Refine::Off, Refine::Rotations, Refine::JointAngles] {
+            let hp = HierarchyParams {
+                metric,
+                refine: RefineParams {
+                    mode,
+                    ..RefineParams::default()
+                },
+                missing: asfm_factor::LowRankParams {
+                    restarts: 5,
+                    seed: params.seed,
+                    ..Default::default()
+                },
+                ..HierarchyParams::default()
+            };
+            for project in [false, true] {
+                match hand_experiment_params(&params, &hp, project) {
+                    Ok(rep) => {
+                        let get = |a: &str| rep.get("index", a).map_or(f64::NAN, |x| x.rmse_deg);
+                        let all = rep.angles.iter().map(|a| a.rmse_deg).fold(0.0, f64::max);
+                        println!(
+                            "{:15} {:12} {:7} {:7.3} {:7.3} {:7.3} {:7.3} {:7.3} {:7.3} {:7.3} {:>9}",
+                            format!("{metric:?}"),
+                            format!("{mode:?}"),
+                            project,
+                            get("mcp_abduction"),
+                            get("mcp_flexion"),
+                            get("pip_flexion"),
+                            get("dip_flexion"),
+                            all,
+                            rep.reprojection_rms_px,
+                            rep.factorization_rms_px,
+                            rep.expected_rms_px
+                                .map_or("-".into(), |e| format!("{e:.3}"))
+                        );
+                    }
+                    Err(e) => println!("{metric:?} {mode:?} {project}: error: {e}"),
                 }
-            }
-            Err(e) => println!("error: {e}"),
-        }
-        if let (Ok(rep), Some(name)) = (hand_experiment_params(&params, &hp, project), args.get(4))
-            && let Some(a) = rep.get("index", name)
-        {
-            for (t, r) in a.truth_deg.iter().zip(&a.recovered_deg) {
-                println!("  {t:8.3} {r:8.3}");
             }
         }
     }

@@ -3,9 +3,13 @@
 
 use crate::Error;
 use crate::hierarchy::{
-    ArticulatedPart, HierarchyParams, JointModel, hierarchical_factorization, tree_joint_angles,
+    ArticulatedPart, HierarchyParams, JointModel, MetricFrom, hierarchical_factorization,
+    tree_joint_angles,
 };
-use asfm_sim::hand::{AngleKind, HandParams, JointDof, simulate};
+use crate::refine::{Refine, unknowns_per_frame};
+/// The hand simulation's parameters (re-exported so that callers need not depend on asfm-sim).
+pub use asfm_sim::hand::HandParams;
+use asfm_sim::hand::{AngleKind, JointDof, simulate};
 
 /// One joint angle's comparison with the truth (a row of seed 000 Table 2).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -41,10 +45,22 @@ pub struct HandReport {
     pub project_dof: bool,
     /// Whether self-occlusion was on (holes filled by the missing-data solver).
     pub self_occlusion: bool,
+    /// The metric upgrade of every part.
+    pub metric: MetricFrom,
+    /// The articulated refinement after the hierarchical solve.
+    pub refine: Refine,
+    /// Observed image coordinates (2 per sighting).
+    pub observed_coordinates: usize,
     /// Every angle, fingers in the order index, middle, ring, little, thumb.
     pub angles: Vec<AngleReport>,
-    /// Mean over parts of the reprojection RMS, pixels.
+    /// RMS reprojection error over every observed coordinate of the final motion, pixels.
     pub reprojection_rms_px: f64,
+    /// The same for the hierarchical factorization before the refinement, pixels.
+    pub factorization_rms_px: f64,
+    /// What a correct model fitted by least squares leaves at this noise:
+    /// `σ · sqrt((n − d) / n)` with n observed coordinates and d unknowns (refined fits only:
+    /// d = frames × unknowns per frame; `None` without refinement).
+    pub expected_rms_px: Option<f64>,
     /// Mean over child parts of the gap between linked-ends and centroid origins, pixels.
     pub link_gap_px: f64,
 }
@@ -159,15 +175,42 @@ pub fn hand_experiment_params(
         });
     }
     let n_children = motions.len().saturating_sub(1).max(1) as f64;
+    // pooled rms over every observed coordinate (parts weighted by their sightings)
+    let sightings: Vec<usize> = parts
+        .iter()
+        .map(|p| {
+            p.columns
+                .iter()
+                .map(|&c| sim.observations.tracks.track_len(c))
+                .sum()
+        })
+        .collect();
+    let n_coords = 2 * sightings.iter().sum::<usize>();
+    let pooled = |rms: &dyn Fn(&crate::hierarchy::PartMotion) -> f64| {
+        let sq: f64 = motions
+            .iter()
+            .zip(&sightings)
+            .map(|(m, &n)| rms(m).powi(2) * 2.0 * n as f64)
+            .sum();
+        (sq / n_coords.max(1) as f64).sqrt()
+    };
+    let refined = motions.first().is_some_and(|m| m.refined);
+    let dof = params.frames * unknowns_per_frame(&parts, hp.refine.mode);
+    let expected = (refined && n_coords > dof)
+        .then(|| params.noise_px * ((n_coords - dof) as f64 / n_coords as f64).sqrt());
     Ok(HandReport {
         noise_px: params.noise_px,
         frames: params.frames,
         seed: params.seed,
         project_dof,
         self_occlusion: params.self_occlusion,
+        metric: hp.metric,
+        refine: if refined { hp.refine.mode } else { Refine::Off },
+        observed_coordinates: n_coords,
         angles,
-        reprojection_rms_px: motions.iter().map(|m| m.reprojection_rms_px).sum::<f64>()
-            / motions.len().max(1) as f64,
+        reprojection_rms_px: pooled(&|m| m.reprojection_rms_px),
+        factorization_rms_px: pooled(&|m| m.factorization_rms_px),
+        expected_rms_px: expected,
         link_gap_px: motions.iter().skip(1).map(|m| m.link_gap_px).sum::<f64>() / n_children,
     })
 }

@@ -9,6 +9,16 @@
 //! `T` the joint in the parent frame). The child's shape is then solved with that origin
 //! (the `S = A⁻¹ Ŝ` of eq. 25 with the linked `a_t`).
 //!
+//! Every part shares the frame's weak-perspective scale: with the default
+//! [`MetricFrom::Orthonormality`] the root's upgrade fixes `|i_0| = 1` and gives the scale
+//! `s_f` of every frame, and every other part's upgrade uses `|i_f|² = |j_f|² = s_f²` as the
+//! known right-hand side of the seed's eqs. 30-31 (three equations per frame instead of two).
+//! Frames where a part shows fewer than four points (self-occlusion) are left out of its own
+//! factorization and bridged: the nearest such frame's rotation relative to the parent, the
+//! root's scale; the shape solve uses observed entries only. After the hierarchical solve the
+//! articulated refinement of [`crate::refine`] (ours) fits every frame's whole tree to the
+//! observed points (default on; [`crate::Refine::Off`] gives the seed's result alone).
+//!
 //! **Our choices** (the seed assumes a calibrated kinematic hand model without saying how it
 //! enters): each part's anatomical frame is found by aligning its factorized shape to the
 //! model's feature coordinates (similarity Procrustes, reflections allowed). That alignment
@@ -26,7 +36,8 @@ use crate::Error;
 use crate::linalg::{rotation_from_rows, similarity_procrustes, thin_svd};
 use crate::lowrank::{LowRankParams, fill_rigid};
 use crate::measurement::{Layout, MatrixWithMask};
-use crate::tk::{CameraModel, tomasi_kanade};
+use crate::refine::{RefineParams, refine_articulated};
+use crate::tk::{CameraModel, DEFAULT_RANK_TOL, tomasi_kanade, tomasi_kanade_known_scale};
 use asfm_types::TrajectoryMatrix;
 use asfm_types::geom::P3;
 use nalgebra::{DMatrix, Matrix2x3, Matrix3, Vector2, Vector3};
@@ -66,12 +77,14 @@ pub struct ArticulatedPart {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MetricFrom {
-    /// The orthonormality constraints (seed 000 appendix), then a similarity Procrustes onto
-    /// the model shape (rotation, scale, reflection).
+    /// The orthonormality constraints (seed 000 appendix eqs. 26-36; the root with
+    /// `|i_f| = |j_f|`, `|i_0| = 1`, every other part with the root's per-frame scale as the
+    /// known right-hand side of eqs. 30-31), then a similarity Procrustes onto the model shape
+    /// (rotation and reflection) for the anatomical frame. Default.
+    #[default]
     Orthonormality,
     /// The calibrated model shape: the 3 × 3 affine `C` with `Ŝ ≈ C X_model` by least squares
-    /// (no orthonormality constraints; less sensitive to noise on small parts). Default.
-    #[default]
+    /// (no orthonormality constraints; less sensitive to noise on small parts).
     Model,
 }
 
@@ -80,10 +93,13 @@ pub enum MetricFrom {
 pub struct HierarchyParams {
     /// The affine camera model (default weak perspective).
     pub camera: CameraModel,
-    /// The metric upgrade of every part (default [`MetricFrom::Model`]).
+    /// The metric upgrade of every part (default [`MetricFrom::Orthonormality`]).
     pub metric: MetricFrom,
     /// The missing-data solver used to fill the holes of a part's matrix.
     pub missing: LowRankParams,
+    /// The articulated refinement after the hierarchical solve (ours; default on over full
+    /// joint rotations, see [`crate::refine`]).
+    pub refine: RefineParams,
 }
 
 /// The recovered motion of one part.
@@ -103,10 +119,16 @@ pub struct PartMotion {
     pub reflected: bool,
     /// RMS reprojection error over the observed entries, pixels.
     pub reprojection_rms_px: f64,
+    /// RMS reprojection error of the hierarchical factorization itself (before any
+    /// refinement), pixels.
+    pub factorization_rms_px: f64,
     /// RMS distance between the linked-ends and the centroid-based origin images, pixels.
     pub link_gap_px: f64,
     /// Whether the part's matrix had holes filled by the missing-data solver.
     pub filled: bool,
+    /// Whether the motion comes from the articulated refinement ([`crate::refine`]); then
+    /// `shape_in_part` is the calibrated model shape the refinement held.
+    pub refined: bool,
 }
 
 fn check_parts(parts: &[ArticulatedPart], points: usize) -> Result<(), Error> {
@@ -187,6 +209,7 @@ pub fn hierarchical_factorization(
     params: &HierarchyParams,
 ) -> Result<Vec<PartMotion>, Error> {
     params.missing.validate()?;
+    params.refine.validate()?;
     check_parts(parts, tracks.points())?;
     let frames = tracks.frames();
     let mut out: Vec<PartMotion> = Vec::with_capacity(parts.len());
@@ -207,6 +230,7 @@ pub fn hierarchical_factorization(
         })
         .collect();
     check_parts(&parts, tracks.points())?;
+    let mut root_scale: Option<Vec<f64>> = None;
     for (k, part) in parts.iter().enumerate() {
         let ctx = |e: Error| match e {
             Error::Degenerate(m) => Error::Degenerate(format!("part {k} ({}): {m}", part.name)),
@@ -214,10 +238,64 @@ pub fn hierarchical_factorization(
             other => other,
         };
         let observed = MatrixWithMask::from_tracks(tracks, &part.columns, Layout::Interleaved);
+        // frames where the part shows at least four points enter its factorization; the
+        // others (self-occlusion) are bridged from the nearest such frame below
+        let good: Vec<usize> = (0..frames)
+            .filter(|&f| {
+                part.columns
+                    .iter()
+                    .filter(|&&c| tracks.is_visible(f, c))
+                    .count()
+                    >= 4
+            })
+            .collect();
+        if good.len() < 3 {
+            return Err(ctx(Error::Degenerate(format!(
+                "the part shows at least four of its points in only {} frames; its own \
+                 factorization needs three such frames",
+                good.len()
+            ))));
+        }
+        let rows: Vec<usize> = good.iter().flat_map(|&f| [2 * f, 2 * f + 1]).collect();
+        // points seen in at least three of those frames enter the factorization (the others
+        // still enter the shape solve below)
+        let fcols: Vec<usize> = (0..part.columns.len())
+            .filter(|&j| {
+                rows.iter()
+                    .step_by(2)
+                    .filter(|&&r| observed.mask[(r, j)])
+                    .count()
+                    >= 3
+            })
+            .collect();
+        if fcols.len() < 4 {
+            return Err(ctx(Error::Degenerate(format!(
+                "only {} of its points are seen in three of the frames that show four; a \
+                 rigid factorization needs four",
+                fcols.len()
+            ))));
+        }
+        let sub = MatrixWithMask {
+            values: DMatrix::from_fn(rows.len(), fcols.len(), |i, j| {
+                observed.values[(rows[i], fcols[j])]
+            }),
+            mask: DMatrix::from_fn(rows.len(), fcols.len(), |i, j| {
+                observed.mask[(rows[i], fcols[j])]
+            }),
+        };
         let filled = !observed.is_full();
-        let w = fill_rigid(&observed, &params.missing).map_err(ctx)?;
-        let rf = tomasi_kanade(&w, params.camera).map_err(ctx)?;
-        let (xm, xm_bar) = centred(&part.model_points);
+        let w = fill_rigid(&sub, &params.missing).map_err(ctx)?;
+        // the seed's eqs. 30-31 with the frame's scale known: every part shares the root's
+        // weak-perspective scale, so a child's upgrade uses |i_f| = |j_f| = s_f (root)
+        let rf = match (&root_scale, params.metric, params.camera) {
+            (Some(s), MetricFrom::Orthonormality, CameraModel::WeakPerspective) => {
+                let s_good: Vec<f64> = good.iter().map(|&f| s[f]).collect();
+                tomasi_kanade_known_scale(&w, &s_good, DEFAULT_RANK_TOL).map_err(ctx)?
+            }
+            _ => tomasi_kanade(&w, params.camera).map_err(ctx)?,
+        };
+        let fmodel: Vec<P3> = fcols.iter().map(|&j| part.model_points[j]).collect();
+        let (xm, xm_bar) = centred(&fmodel);
         let (c, b) = similarity_procrustes(&rf.shape, &xm);
         if c.is_nan() || c <= 0.0 {
             return Err(ctx(Error::Degenerate(
@@ -233,23 +311,48 @@ pub fn hierarchical_factorization(
                 ))
             })?,
         };
-        let mut proj = Vec::with_capacity(frames);
-        let mut rots = Vec::with_capacity(frames);
-        let mut scales = Vec::with_capacity(frames);
-        let mut centroid_origin = Vec::with_capacity(frames);
-        for f in 0..frames {
-            let m2 = Matrix2x3::from_fn(|r, col| rf.motion[(2 * f + r, col)]);
+        let mut proj = vec![Matrix2x3::zeros(); frames];
+        let mut rots = vec![Matrix3::identity(); frames];
+        let mut scales = vec![0.0; frames];
+        let mut centroid_origin = vec![[0.0; 2]; frames];
+        for (gi, &f) in good.iter().enumerate() {
+            let m2 = Matrix2x3::from_fn(|r, col| rf.motion[(2 * gi + r, col)]);
             let pf = m2 * cb;
             let (rot, s) = rotation_from_rows(
                 &pf.row(0).transpose().into_owned(),
                 &pf.row(1).transpose().into_owned(),
             );
-            let t = Vector2::new(rf.translation[2 * f], rf.translation[2 * f + 1]);
+            let t = Vector2::new(rf.translation[2 * gi], rf.translation[2 * gi + 1]);
             let o = t - pf * xm_bar;
-            proj.push(pf);
-            rots.push(rot);
-            scales.push(s);
-            centroid_origin.push([o[0], o[1]]);
+            proj[f] = pf;
+            rots[f] = rot;
+            scales[f] = s;
+            centroid_origin[f] = [o[0], o[1]];
+        }
+        // bridged frames: the nearest good frame's rotation relative to the parent (the
+        // root: its rotation), the scale following the root's, the nearest centroid origin
+        for f in 0..frames {
+            if good.binary_search(&f).is_ok() {
+                continue;
+            }
+            let g = *good
+                .iter()
+                .min_by_key(|&&g| (g.abs_diff(f), g))
+                .unwrap_or(&good[0]);
+            let (rot, s) = match (part.parent, &root_scale) {
+                (Some(p), Some(rs)) => (
+                    out[p].cam_from_part[f] * out[p].cam_from_part[g].transpose() * rots[g],
+                    scales[g] * rs[f] / rs[g],
+                ),
+                _ => (rots[g], scales[g]),
+            };
+            rots[f] = rot;
+            scales[f] = s;
+            proj[f] = Matrix2x3::from_fn(|r, col| s * rot[(r, col)]);
+            centroid_origin[f] = centroid_origin[g];
+        }
+        if root_scale.is_none() {
+            root_scale = Some(scales.clone());
         }
         // a_t: the root keeps its model origin; a child takes its origin from the
         // linked-ends constraint with the parent's solved motion (eq. 24)
@@ -263,44 +366,43 @@ pub fn hierarchical_factorization(
                 })
                 .collect(),
         };
-        // shape with that origin: X_p = (Σ P_fᵀ P_f)⁻¹ Σ P_fᵀ (w_fp − o_f)
-        let mut ptp = Matrix3::zeros();
-        for pf in &proj {
-            ptp += pf.transpose() * pf;
-        }
-        let ptp_inv = ptp.try_inverse().ok_or_else(|| {
-            ctx(Error::Degenerate(
-                "the motion does not determine the shape".into(),
-            ))
-        })?;
+        // shape with that origin, per point over its observed frames:
+        // X_p = (Σ P_fᵀ P_f)⁻¹ Σ P_fᵀ (w_fp − o_f)
         let mut shape = Vec::with_capacity(part.columns.len());
         let mut sq = 0.0;
         let mut n_obs = 0usize;
-        for j in 0..part.columns.len() {
+        for &col in &part.columns {
+            let mut ptp = Matrix3::zeros();
             let mut rhs = Vector3::zeros();
-            for f in 0..frames {
-                let wf = Vector2::new(w[(2 * f, j)], w[(2 * f + 1, j)]);
-                rhs += proj[f].transpose() * (wf - Vector2::new(origin[f][0], origin[f][1]));
+            let seen: Vec<(usize, Vector2<f64>)> = (0..frames)
+                .filter_map(|f| tracks.get(f, col).map(|uv| (f, Vector2::new(uv[0], uv[1]))))
+                .collect();
+            for (f, wf) in &seen {
+                ptp += proj[*f].transpose() * proj[*f];
+                rhs += proj[*f].transpose() * (wf - Vector2::new(origin[*f][0], origin[*f][1]));
             }
-            let x = ptp_inv * rhs;
-            for f in 0..frames {
-                if observed.mask[(2 * f, j)] {
-                    let wf = Vector2::new(w[(2 * f, j)], w[(2 * f + 1, j)]);
-                    let e = wf - Vector2::new(origin[f][0], origin[f][1]) - proj[f] * x;
-                    sq += e.norm_squared();
-                    n_obs += 1;
-                }
+            let x = ptp.try_inverse().map(|inv| inv * rhs).ok_or_else(|| {
+                ctx(Error::Degenerate(format!(
+                    "the motion does not determine point {col} (seen in {} frames)",
+                    seen.len()
+                )))
+            })?;
+            for (f, wf) in &seen {
+                let e = wf - Vector2::new(origin[*f][0], origin[*f][1]) - proj[*f] * x;
+                sq += e.norm_squared();
+                n_obs += 1;
             }
             shape.push(P3::from(x));
         }
-        let gap = (0..frames)
-            .map(|f| {
+        let gap = good
+            .iter()
+            .map(|&f| {
                 (Vector2::new(origin[f][0], origin[f][1])
                     - Vector2::new(centroid_origin[f][0], centroid_origin[f][1]))
                 .norm_squared()
             })
             .sum::<f64>()
-            / frames.max(1) as f64;
+            / good.len().max(1) as f64;
         projections.push(proj);
         out.push(PartMotion {
             cam_from_part: rots,
@@ -310,11 +412,13 @@ pub fn hierarchical_factorization(
             shape_in_part: shape,
             reflected,
             reprojection_rms_px: (sq / (2 * n_obs.max(1)) as f64).sqrt(),
+            factorization_rms_px: (sq / (2 * n_obs.max(1)) as f64).sqrt(),
             link_gap_px: gap.sqrt(),
             filled,
+            refined: false,
         });
     }
-    Ok(out)
+    refine_articulated(tracks, &parts, &out, &params.refine)
 }
 
 /// The 3 × 3 `C` minimizing `‖X − C Y‖` (centred 3 × P matrices).

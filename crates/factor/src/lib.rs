@@ -14,6 +14,7 @@
 //! | [`multibody`] | shape interaction matrix `Q = V Vᵀ`, grouping, rank per body | seed 000 eqs. 2, 13; Costeira-Kanade |
 //! | [`lowrank`] | rank-r factorization with missing data: damped variable projection, restarts | Wiberg family (Okatani-Deguchi, Hong-Fitzgibbon) |
 //! | [`hierarchy`] | hierarchical factorization of a kinematic tree, linked-ends `a_t`, joint angles, 1-/2-DOF projection | seed 000 sec. 4, eqs. 14-25 |
+//! | [`refine`] | articulated weak-perspective bundle adjustment after the hierarchy (ours) | — |
 //! | [`hand`] | the seed 000 hand experiment (Table 2, Fig. 6) | seed 000 sec. 5 |
 //! | [`stage`] | the `factor` pipeline stage | — |
 //! | `scaled_ortho` | seed 001 eqs. 7-10 (owned by the rigid work) | seed 001 |
@@ -29,7 +30,13 @@
 //! camera rows on x and y. Multibody grouping is by connected components of `|Q| > τ max|Q|`
 //! (exact on noise-free data; noisy data is the segment stage's job). The missing-data solver
 //! uses the Kaufman-approximate VarPro Jacobian with Levenberg-Marquardt damping. The hand's
-//! anatomical frames come from the calibrated hand model (see [`hierarchy`]).
+//! anatomical frames come from the calibrated hand model (see [`hierarchy`]); in the
+//! hierarchy every part's orthonormality upgrade takes the root's per-frame scale as the known
+//! right-hand side of seed 000 eqs. 30-31 (all parts share the frame's weak-perspective scale);
+//! frames where a part shows fewer than four points are bridged from its nearest good frame;
+//! and the articulated refinement of [`refine`] (default on) refits every frame's tree with
+//! the calibrated model shapes held, which brings the reprojection error from about 2σ (the
+//! linked-ends origins carry the parents' errors) to `σ·sqrt((n − d)/n)`.
 //!
 //! **Errors**: [`Error::BadInput`] (shapes, non-finite), [`Error::Degenerate`] (fewer than four
 //! points, coplanar points, rank-deficient data, an all-missing row), [`Error::Numerical`];
@@ -56,6 +63,7 @@ pub mod linalg;
 pub mod lowrank;
 pub mod measurement;
 pub mod multibody;
+pub mod refine;
 pub mod scaled_ortho;
 pub mod stage;
 pub mod tk;
@@ -68,6 +76,7 @@ pub use hierarchy::{
 pub use lowrank::{LowRankParams, LowRankReport, RestartOutcome, low_rank_missing};
 pub use measurement::{Layout, MatrixWithMask};
 pub use multibody::{MultibodyParams, MultibodyReport, multibody, shape_interaction};
+pub use refine::{Refine, RefineParams, refine_articulated};
 pub use tk::{
     CameraModel, HomogeneousFactorization, RigidFactorization, homogeneous_rank4, tomasi_kanade,
 };

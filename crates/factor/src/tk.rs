@@ -118,7 +118,28 @@ fn unpack_sym(l: &[f64], n: usize) -> DMatrix<f64> {
 /// Solves `G l = b` (eqs. 32-36) for the symmetric `L = A Aᵀ` from the affine motion rows
 /// `m̂` (`2F × n`, interleaved), returning `L` (n × n).
 pub fn metric_l(m_hat: &DMatrix<f64>, camera: CameraModel) -> Result<DMatrix<f64>, Error> {
+    metric_l_scaled(m_hat, camera, None)
+}
+
+/// [`metric_l`] with a known squared scale per frame: `|i_f|² = |j_f|² = scale_sq[f]`,
+/// `i_f · j_f = 0` (seed 000 eqs. 29-31 with the right-hand side `(ζ / t_z,f)²` known, e.g.
+/// from the root part, which shares the frame's weak-perspective scale with every part).
+/// `camera` is ignored when `scale_sq` is given.
+pub fn metric_l_scaled(
+    m_hat: &DMatrix<f64>,
+    camera: CameraModel,
+    scale_sq: Option<&[f64]>,
+) -> Result<DMatrix<f64>, Error> {
     let n = m_hat.ncols();
+    if let Some(s) = scale_sq
+        && (s.len() != m_hat.nrows() / 2 || s.iter().any(|x| !(x.is_finite() && *x > 0.0)))
+    {
+        return Err(Error::BadInput(format!(
+            "known scales: need {} positive finite values, got {}",
+            m_hat.nrows() / 2,
+            s.len()
+        )));
+    }
     let frames = m_hat.nrows() / 2;
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut rhs: Vec<f64> = Vec::new();
@@ -126,6 +147,15 @@ pub fn metric_l(m_hat: &DMatrix<f64>, camera: CameraModel) -> Result<DMatrix<f64
         let a: Vec<f64> = m_hat.row(2 * f).iter().copied().collect();
         let b: Vec<f64> = m_hat.row(2 * f + 1).iter().copied().collect();
         let (gaa, gbb, gab) = (g_row(&a, &a), g_row(&b, &b), g_row(&a, &b));
+        if let Some(s) = scale_sq {
+            rows.push(gaa);
+            rhs.push(s[f]);
+            rows.push(gbb);
+            rhs.push(s[f]);
+            rows.push(gab);
+            rhs.push(0.0);
+            continue;
+        }
         match camera {
             CameraModel::Orthographic => {
                 rows.push(gaa);
@@ -200,6 +230,28 @@ pub fn tomasi_kanade_tol(
     camera: CameraModel,
     rank_tol: f64,
 ) -> Result<RigidFactorization, Error> {
+    tomasi_kanade_scaled(w, camera, rank_tol, None)
+}
+
+/// Tomasi-Kanade with a known weak-perspective scale per frame (`scale[f]`, in the units the
+/// shape should come out in): the metric upgrade uses `|i_f| = |j_f| = scale[f]` instead of
+/// only `|i_f| = |j_f|`. The hierarchical factorization passes the root part's scales, so
+/// every part's shape comes out in the same units.
+pub fn tomasi_kanade_known_scale(
+    w: &DMatrix<f64>,
+    scale: &[f64],
+    rank_tol: f64,
+) -> Result<RigidFactorization, Error> {
+    let sq: Vec<f64> = scale.iter().map(|s| s * s).collect();
+    tomasi_kanade_scaled(w, CameraModel::WeakPerspective, rank_tol, Some(&sq))
+}
+
+fn tomasi_kanade_scaled(
+    w: &DMatrix<f64>,
+    camera: CameraModel,
+    rank_tol: f64,
+    scale_sq: Option<&[f64]>,
+) -> Result<RigidFactorization, Error> {
     let min_frames = match camera {
         CameraModel::Orthographic => 2,
         CameraModel::WeakPerspective => 3,
@@ -229,7 +281,7 @@ pub fn tomasi_kanade_tol(
     let sq: Vec<f64> = svd.s.iter().take(3).map(|x| x.sqrt()).collect();
     let m_hat = DMatrix::from_fn(w.nrows(), 3, |r, c| svd.u[(r, c)] * sq[c]);
     let s_hat = DMatrix::from_fn(3, p, |r, c| svd.v[(c, r)] * sq[r]);
-    let l = metric_l(&m_hat, camera)?;
+    let l = metric_l_scaled(&m_hat, camera, scale_sq)?;
     let (a, fallback) = a_from_l(&l, 3)?;
     let a_inv = a
         .clone()

@@ -27,7 +27,9 @@
 //! - the recovered angle's sign is aligned with the truth's through the axis direction in w
 //!   before rates are compared (a range does not depend on sign or offset);
 //! - the workspace grid is fixed by the truth's swept volume, the sweep is the full product of
-//!   a part's path joints in Y steps, hulls of neighbouring configurations ([`workspace`]).
+//!   a part's path joints in Y steps, hulls of neighbouring configurations ([`workspace`]);
+//! - an affine factorization (`factor.asfm`) is scored by each segment's shape error after the
+//!   best similarity, the better of the shape and its mirror (`factor.e3d`, [`factor`]).
 //!
 //! **Comparators** ([`compare`]): functions other crates' tests call; they return a
 //! [`compare::Mismatch`] whose lines name the part or joint that is off and by how much.
@@ -53,6 +55,7 @@
 #![deny(missing_docs)]
 
 pub mod compare;
+pub mod factor;
 pub mod joints;
 pub mod matching;
 pub mod oracle;
@@ -69,7 +72,7 @@ use asfm_types::{
 use std::collections::BTreeMap;
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// Every metric key evaluate writes (besides `timing_s.<stage>`), in table order.
 pub const KEYS: &[&str] = &[
@@ -98,6 +101,11 @@ pub const KEYS: &[&str] = &[
     "workspace.pwc",
     "workspace.pwoc",
     "workspace.pgc",
+    "factor.segments",
+    "factor.e3d",
+    "factor.e3d_worst_segment",
+    "factor.mirrored_segments",
+    "factor.rms_px",
 ];
 
 /// What evaluate reads: everything optional but the observations.
@@ -119,7 +127,8 @@ pub struct Input<'a> {
     pub chain: Option<&'a KinematicChain>,
     /// Articulate output.
     pub model: Option<&'a ArticulatedModel>,
-    /// Factor output (affine path; noted, not scored in this version).
+    /// Factor output (affine path): each segment's shape error after the best similarity
+    /// ([`factor`]).
     pub factor: Option<&'a Factorization>,
     /// Wall time of each stage, seconds, by stage name.
     pub timings_s: &'a BTreeMap<String, f64>,
@@ -339,9 +348,26 @@ pub fn run_detailed(
         ev.notes
             .push("no truth: only counts and timings are available".into());
     }
-    if input.factor.is_some() {
-        ev.notes
-            .push("factor artifact present: affine factorizations are not scored yet".into());
+    if let Some(fac) = input.factor {
+        ev.set("factor.segments", count(fac.segments.len()));
+        match truth.and_then(|t| factor::score(fac, t)) {
+            Some(s) => {
+                ev.set("factor.e3d", Some(s.e3d));
+                ev.set("factor.e3d_worst_segment", Some(s.e3d_worst_segment));
+                ev.set("factor.mirrored_segments", count(s.mirrored_segments));
+                ev.set("factor.rms_px", Some(s.rms_px));
+                ev.notes.push(format!(
+                    "factor: shape error after the best similarity, the better of each shape \
+                     and its mirror (depth reversal); mirrored in {} of {} segments",
+                    s.mirrored_segments,
+                    s.segments.len()
+                ));
+            }
+            None => ev.notes.push(
+                "factor: shapes not scored (the truth has no 3D or no segment has three points)"
+                    .into(),
+            ),
+        }
     }
     let seen: Vec<bool> = (0..obs.points())
         .map(|p| obs.tracks.track_len(p) > 0)

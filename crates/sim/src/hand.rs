@@ -18,8 +18,8 @@
 //! `s_f = focal / z_f` of the palm origin, so the scale changes a little over the sequence.
 //!
 //! **Our choices** (seed 000 gives none of them): bone lengths of an adult hand; feature points
-//! at random on a cylinder around each phalanx (on the two faces and the rims of the palm
-//! slab), resampled until they are clearly non-coplanar; joint curves are half-cosine blends
+//! at random on a cylinder around each phalanx (on the two arched faces and the rims of the
+//! palm slab), resampled until they are clearly non-coplanar; joint curves are half-cosine blends
 //! between two random poses inside anatomical ranges (smooth, start and end at rest); the
 //! global pose turns by up to ±35° about three axes; self-occlusion, when on, is back-face
 //! culling of each point's surface normal (no occlusion by other parts).
@@ -32,8 +32,9 @@
 //! assert_eq!(out.observations.frames(), 38);
 //! ```
 
-use asfm_types::geom::{P3, Rot3, V3};
-use asfm_types::{Observations, TrajectoryMatrix};
+use asfm_types::geom::{Iso3, P3, Rot3, V3};
+use asfm_types::{ComponentTruth, GroundTruth, Observations, PartTruth, TrajectoryMatrix};
+use nalgebra::Translation3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -193,6 +194,61 @@ pub struct HandTruth {
     pub scale_px_per_cm: Vec<f64>,
 }
 
+impl HandTruth {
+    /// The truth as the pipeline's [`GroundTruth`], for evaluate: one component per part, the
+    /// camera frame as w (`w_from_part` = `cam_from_part`), every point's model coordinates
+    /// and normal. The hand's joints are left out (`joints` empty): a 2-DOF joint is not one
+    /// revolute axis, and the angles are scored by the hand experiment instead.
+    pub fn ground_truth(&self) -> GroundTruth {
+        let components = self
+            .parts
+            .iter()
+            .enumerate()
+            .map(|(k, p)| ComponentTruth {
+                name: p.name.clone(),
+                parent: p.parent,
+                joint: None,
+                part: k,
+            })
+            .collect();
+        let parts = self
+            .parts
+            .iter()
+            .enumerate()
+            .map(|(k, p)| PartTruth {
+                name: p.name.clone(),
+                components: vec![k],
+                parent: p.parent,
+                joint: None,
+            })
+            .collect();
+        let w_from_part = self
+            .cam_from_part_rot
+            .iter()
+            .zip(&self.part_origin_in_cam)
+            .map(|(rots, origins)| {
+                rots.iter()
+                    .zip(origins)
+                    .map(|(r, o)| Iso3::from_parts(Translation3::from(o.coords), *r))
+                    .collect()
+            })
+            .collect();
+        GroundTruth {
+            components,
+            joints: Vec::new(),
+            parts,
+            root_part: 0,
+            point_component: self.point_part.clone(),
+            point_part: self.point_part.clone(),
+            point_face: Vec::new(),
+            point_normal_in_part: self.normals_in_part.clone(),
+            points_in_part: Some(self.points_in_part.clone()),
+            w_from_part: Some(w_from_part),
+            outliers: Vec::new(),
+        }
+    }
+}
+
 /// Output of [`simulate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct HandOutput {
@@ -314,7 +370,10 @@ fn sample_part_points(part: &HandPart, n: usize, rng: &mut ChaCha8Rng) -> Vec<(P
         let pts: Vec<(P3, V3)> = (0..n)
             .map(|_| {
                 if part.dof == JointDof::Root {
-                    // the palm slab: x in [0.5, 8.5], y in [-3.8, 3.8], z = ±1 (faces) or rims
+                    // the palm slab: x in [0.5, 8.5], y in [-3.8, 3.8]; its two faces arch
+                    // across the hand (z = ±g(y), g = 1 + 0.5 (1 − (y / 3.8)²), the
+                    // transverse metacarpal arch), so the points one face shows are not
+                    // coplanar; and the rims at y = ±4
                     let x = rng.random_range(0.5..8.5);
                     let y = rng.random_range(-3.8..3.8);
                     if rng.random_range(0.0..1.0) < 0.8 {
@@ -323,7 +382,10 @@ fn sample_part_points(part: &HandPart, n: usize, rng: &mut ChaCha8Rng) -> Vec<(P
                         } else {
                             -1.0
                         };
-                        (P3::new(x, y, s), V3::new(0.0, 0.0, s))
+                        let (a, b): (f64, f64) = (0.5, 3.8);
+                        let g = 1.0 + a * (1.0 - (y / b).powi(2));
+                        let dg = -2.0 * a * y / (b * b);
+                        (P3::new(x, y, s * g), V3::new(0.0, -dg, s).normalize())
                     } else {
                         let s: f64 = if rng.random_range(0.0..1.0) < 0.5 {
                             1.0
@@ -521,6 +583,24 @@ mod tests {
             }
         }
         assert_eq!(out.observations.tracks.visible_count(), 38 * 16 * 12);
+    }
+
+    #[test]
+    fn ground_truth_places_every_point_where_the_camera_saw_it() {
+        use asfm_types::Artifact;
+        let out = simulate(&HandParams::default()).unwrap();
+        let gt = out.truth.ground_truth();
+        gt.validate().unwrap();
+        assert_eq!(gt.parts.len(), 16);
+        let s = &out.truth.scale_px_per_cm;
+        for f in [0, 17, 37] {
+            for p in [0, 50, 191] {
+                let x = gt.point_in_w(f, p).unwrap();
+                let uv = out.observations.tracks.get(f, p).unwrap();
+                assert!((s[f] * x.x + 512.0 - uv[0]).abs() < 1e-9, "u of {p} in {f}");
+                assert!((s[f] * x.y + 512.0 - uv[1]).abs() < 1e-9, "v of {p} in {f}");
+            }
+        }
     }
 
     #[test]
