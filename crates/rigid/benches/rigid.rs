@@ -44,17 +44,23 @@ fn bench(c: &mut Criterion) {
         linear_solver: LinearSolver::Dense,
         ..base.clone()
     };
+    let t = std::time::Instant::now();
     let a = fit_body(&obs, &rs, part, &pts, false, &base, &NoProgress).unwrap();
+    let t_schur = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
     let d = fit_body(&obs, &rs, part, &pts, false, &dense, &NoProgress).unwrap();
+    let t_dense = t.elapsed().as_secs_f64();
     eprintln!(
-        "segment {part}: {} points, {} frames; Schur cost {:.10e} ({} it), dense cost {:.10e} ({} it), relative {:.2e}",
+        "segment {part}: {} points, {} frames; Schur cost {:.10e} ({} it, {t_schur:.3} s), dense \
+         cost {:.10e} ({} it, {t_dense:.3} s), relative {:.2e}, dense/Schur time {:.1}",
         pts.len(),
         a.frames.len(),
         a.cost,
         a.iterations,
         d.cost,
         d.iterations,
-        (a.cost - d.cost).abs() / d.cost
+        (a.cost - d.cost).abs() / d.cost,
+        t_dense / t_schur
     );
     g.bench_function("one_segment_schur", |b| {
         b.iter(|| fit_body(&obs, &rs, part, &pts, false, &base, &NoProgress).unwrap())

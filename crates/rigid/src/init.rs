@@ -10,6 +10,7 @@ use nalgebra::{Matrix3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The rayspace estimate of a point at a frame (global indices).
 fn estimate(rayspace: &RaySpace, point: usize, frame: usize) -> Option<V3> {
@@ -112,14 +113,14 @@ fn seed_rotations(
         .collect()
 }
 
-/// The scaled-orthographic problem of eq. 7 for the given local points (all when `subset` is
-/// `None`), with centers `T_i`.
-fn ortho_problem(
+/// The frames and sightings of the scaled-orthographic problem of eq. 7 for the given local
+/// points (all when `subset` is `None`, numbered in `subset`'s order), with centers `T_i`.
+fn ortho_sightings(
     data: &BodyData,
     centers: &[V3],
     active: &[bool],
     subset: Option<&[usize]>,
-) -> Result<(ScaledOrtho, Vec<usize>), Error> {
+) -> (Vec<OrthoFrame>, Vec<OrthoSighting>, Vec<usize>) {
     let pts: Vec<usize> = match subset {
         Some(s) => s.to_vec(),
         None => (0..data.points.len()).collect(),
@@ -159,10 +160,113 @@ fn ortho_problem(
             weight: (f / z) * (f / z),
         });
     }
+    (frames, sightings, pts)
+}
+
+/// The scaled-orthographic problem of eq. 7 for the given local points, with centers `T_i`.
+fn ortho_problem(
+    data: &BodyData,
+    centers: &[V3],
+    active: &[bool],
+    subset: Option<&[usize]>,
+) -> Result<(ScaledOrtho, Vec<usize>), Error> {
+    let (frames, sightings, pts) = ortho_sightings(data, centers, active, subset);
     let ortho = ScaledOrtho::new(frames, pts.len(), sightings).map_err(|e| Error::Degenerate {
         reason: format!("scaled-orthographic init: {e}"),
     })?;
     Ok((ortho, pts))
+}
+
+/// Eq. 10's error of a seed's rotations on a few points, the scoring of the seeds. The same
+/// quantity as [`ScaledOrtho::cost`], summed point by point (`Σ_p (Σ w‖g‖² − bᵀx)_p`, each
+/// term clamped at 0) so that a seed can be abandoned as soon as its partial sum exceeds the
+/// best complete score found so far: the terms are non-negative, so an abandoned seed is
+/// certainly worse than that one, and the winner (lowest score, lowest index on ties) is
+/// always scored to the end. The winner and its score do not depend on the order or the
+/// thread count in which the seeds are scored, only the work saved does.
+struct SeedScorer {
+    /// Camera axis per frame in w.
+    axes: Vec<V3>,
+    /// Per point: its sightings `sightings[start[p]..start[p + 1]]` as `(frame, w, w g)`.
+    sightings: Vec<(usize, f64, V3)>,
+    start: Vec<usize>,
+    /// Per point: `Σ w` and `Σ w ‖g‖²`.
+    weight: Vec<f64>,
+    constant: Vec<f64>,
+}
+
+impl SeedScorer {
+    fn new(frames: &[OrthoFrame], points: usize, sightings: &[OrthoSighting]) -> Self {
+        let mut sorted: Vec<&OrthoSighting> =
+            sightings.iter().filter(|s| s.point < points).collect();
+        sorted.sort_by_key(|s| (s.point, s.frame));
+        let mut start = vec![0; points + 1];
+        let mut weight = vec![0.0; points];
+        let mut constant = vec![0.0; points];
+        for s in &sorted {
+            start[s.point + 1] += 1;
+            weight[s.point] += s.weight;
+            constant[s.point] += s.weight * s.g_in_w.norm_squared();
+        }
+        for p in 0..points {
+            start[p + 1] += start[p];
+        }
+        Self {
+            axes: frames.iter().map(|f| f.axis_in_w).collect(),
+            sightings: sorted
+                .iter()
+                .map(|s| (s.frame, s.weight, s.g_in_w * s.weight))
+                .collect(),
+            start,
+            weight,
+            constant,
+        }
+    }
+
+    /// The score of `w_from_body`, or `None` once the partial sum exceeds `bound`.
+    fn score(&self, w_from_body: &[Matrix3<f64>], bound: f64) -> Option<f64> {
+        let u: Vec<V3> = self
+            .axes
+            .iter()
+            .zip(w_from_body)
+            .map(|(z, r)| r.tr_mul(z))
+            .collect();
+        let mut total = 0.0;
+        for p in 0..self.weight.len() {
+            let mut a = Matrix3::identity() * self.weight[p];
+            let mut b = V3::zeros();
+            for &(f, w, wg) in &self.sightings[self.start[p]..self.start[p + 1]] {
+                let uf = u[f];
+                a -= (w * uf) * uf.transpose();
+                b += w_from_body[f].tr_mul(&wg);
+            }
+            let x = solve3(&a, &b);
+            total += (self.constant[p] - b.dot(&x)).max(0.0);
+            if total > bound {
+                return None;
+            }
+        }
+        Some(total)
+    }
+}
+
+/// Solves the symmetric positive semi-definite 3 × 3 system, ridge-regularized (1e-9 of the
+/// trace) when singular, as [`ScaledOrtho`] does.
+fn solve3(a: &Matrix3<f64>, b: &V3) -> V3 {
+    let tr = a.trace();
+    if tr.is_nan() || tr <= 0.0 {
+        return V3::zeros();
+    }
+    if let Some(ch) = a.cholesky() {
+        let x = ch.solve(b);
+        if x.iter().all(|v| v.is_finite()) && a.determinant() > 1e-12 * tr * tr * tr {
+            return x;
+        }
+    }
+    let reg = a + Matrix3::identity() * (1e-9 * tr);
+    reg.cholesky()
+        .map(|ch| ch.solve(b))
+        .unwrap_or_else(V3::zeros)
 }
 
 /// The initial parameters of a moving body and the index of the winning seed.
@@ -185,17 +289,29 @@ pub(crate) fn initialize_moving(
     } else {
         (0..m).map(|i| used[i * used.len() / m]).collect()
     };
-    let (score, _) = ortho_problem(data, &centers, active, Some(&subset))?;
-    let costs: Vec<f64> = (0..params.init_seeds.max(1))
+    let (frames, sightings, _) = ortho_sightings(data, &centers, active, Some(&subset));
+    let scorer = SeedScorer::new(&frames, subset.len(), &sightings);
+    // The best complete score so far (non-negative floats order like their bits).
+    let bound = AtomicU64::new(f64::INFINITY.to_bits());
+    let costs: Vec<Option<f64>> = (0..params.init_seeds.max(1))
         .into_par_iter()
-        .map(|s| score.cost(&seed_rotations(data, params, segment, s)))
+        .with_min_len(16)
+        .map(|s| {
+            let b = f64::from_bits(bound.load(Ordering::Relaxed));
+            let c = scorer.score(&seed_rotations(data, params, segment, s), b)?;
+            bound.fetch_min(c.to_bits(), Ordering::Relaxed);
+            Some(c)
+        })
         .collect();
-    let mut best = 0;
+    let mut best: Option<(usize, f64)> = None;
     for (s, c) in costs.iter().enumerate() {
-        if c < &costs[best] {
-            best = s;
+        if let Some(c) = *c
+            && best.is_none_or(|(_, b)| c < b)
+        {
+            best = Some((s, c));
         }
     }
+    let best = best.map_or(0, |(s, _)| s);
     let rotations = seed_rotations(data, params, segment, best);
     let (full, pts) = ortho_problem(data, &centers, active, Some(&used))?;
     let solve = full.solve(&rotations);
@@ -367,4 +483,51 @@ pub(crate) fn initialize_from_bodies(
         }
     }
     best.map(|(_, param, active)| (param, active))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing;
+
+    /// The pruned seed scoring picks the seed the full eq. 10 error of
+    /// [`ScaledOrtho::cost`] picks, with the same score, and a pruned seed is never better.
+    #[test]
+    fn pruned_seed_scoring_finds_the_full_argmin() {
+        let (obs, rs, _) = testing::cube_scene(12, 0.04, 0.5);
+        let pts: Vec<usize> = (0..obs.points()).collect();
+        let data = crate::body_data(&obs, &pts, false).unwrap();
+        let active = vec![true; data.sightings.len()];
+        let (centers, _) = rayspace_centers(&data, &rs, &active).unwrap();
+        let subset: Vec<usize> = (0..data.points.len()).collect();
+        let (frames, sightings, _) = ortho_sightings(&data, &centers, &active, Some(&subset));
+        let scorer = SeedScorer::new(&frames, subset.len(), &sightings);
+        let (full, _) = ortho_problem(&data, &centers, &active, Some(&subset)).unwrap();
+        let params = Params::default();
+        let mut best = (0, f64::INFINITY);
+        let mut bound = f64::INFINITY;
+        let mut pruned = 0;
+        for s in 0..300 {
+            let rotations = seed_rotations(&data, &params, 0, s);
+            let exact = full.cost(&rotations);
+            match scorer.score(&rotations, bound) {
+                Some(c) => {
+                    assert!(
+                        (c - exact).abs() <= 1e-9 * exact.max(1.0),
+                        "seed {s}: pruned scoring {c} vs full {exact}"
+                    );
+                    bound = bound.min(c);
+                }
+                None => {
+                    pruned += 1;
+                    assert!(exact > bound, "seed {s} pruned at {exact} ≤ bound {bound}");
+                }
+            }
+            if exact < best.1 {
+                best = (s, exact);
+            }
+        }
+        assert!(pruned > 100, "only {pruned} of 300 seeds pruned");
+        assert!((bound - best.1).abs() <= 1e-9 * best.1.max(1.0));
+    }
 }

@@ -21,7 +21,10 @@
 //! unknown, so it settles where the body moves least, on a revolute joint's axis. This matters:
 //! a freely moving body seen by one camera has no observable scale (`X → sX`, `T̃_i → C_i +
 //! s(T̃_i − C_i)` leaves every pixel unchanged), only the smoothness prior fixes it, and a
-//! smoothness on the centroid would bias the scale toward the camera path. The seed's smoothness terms are unsquared (the geodesic
+//! smoothness on the centroid would bias the scale toward the camera path. `d` is held within
+//! κ × the body's radius by a penalty (ours, [`Params::reference_radius_factor`]): unbounded,
+//! a far `d` turning with the body cancels the camera's path and the body collapses onto the
+//! cameras with every pixel still fitted. The seed's smoothness terms are unsquared (the geodesic
 //! angle `acos((tr(R_i R_{i−1}ᵀ) − 1)/2)` and `‖T_i − T_{i−1}‖`); we square them so the whole
 //! cost is a sum of squares (the angle is `‖log(R_i R_{i−1}ᵀ)‖`). Squared steps penalize one big
 //! jump more than several small ones and vanish smoothly at zero motion.
@@ -42,7 +45,10 @@
 //!   points' shape (ours).
 //! - **λrb** is set before the start and after every round of `round_iterations` (default 100)
 //!   LM iterations so that the weighted smoothness is between 5 % and 25 % of the reprojection
-//!   cost; when outside, it is set to the geometric middle of the band (11 %).
+//!   cost; when outside, it is set to the geometric middle of the band (11 %). It is set after
+//!   the outlier test, from the cleaned cost (ours); before the start, the reprojection test
+//!   is applied to the init's errors (sightings only, ours), so that gross outliers neither set
+//!   λrb nor pull the first round into a poor minimum.
 //! - **Outliers**, every round: a **sighting** whose pixel error exceeds γf × the mean over the
 //!   used sightings (estimated robustly as 1.0645 × the median, the Rayleigh ratio) is rejected (per sighting, not per point: gross outliers hit single
 //!   sightings, and one bad sighting should not cost a point its good ones); a **point** whose
@@ -68,7 +74,10 @@
 //!
 //! ## Degenerate segments
 //! Seen in a single frame, or with fewer than `min_points` (default 3) points seen at least
-//! twice: [`Error::Degenerate`] from [`fit_body`], a listed failure in [`run`]. Coplanar points
+//! twice, or fitted at a depth more than [`Params::max_depth_ratio`] (3) from that of its
+//! ray-space estimates (the scale of a moving body rests on the smoothness prior alone and can
+//! run off on a short arc): [`Error::Degenerate`] from [`fit_body`], a listed failure in
+//! [`run`]. Coplanar points
 //! are not degenerate with a known camera and give an ordinary result. Collinear points leave
 //! the rotation about their line to the smoothness term (a documented degenerate result).
 //!
@@ -112,7 +121,7 @@ pub use solver::LinearSolver;
 use solver::{CostTrace, LevenbergMarquardt};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// The artifacts the rigid stage reads.
 #[derive(Debug, Clone, Copy)]
@@ -151,20 +160,33 @@ pub struct Params {
     pub reject_outliers: bool,
     /// γf: a sighting whose pixel error exceeds γf × the mean is an outlier, > 1. Default 3.
     pub gamma_f: f64,
-    /// γr: a point whose mean distance to the others exceeds the mean of that quantity by γr
-    /// standard deviations is an outlier, > 0. Default 3.
+    /// γr: a point whose mean distance to the others exceeds the median of that quantity by γr
+    /// robust standard deviations (1.4826 × the median absolute deviation) is an outlier, > 0.
+    /// Default 3.
     pub gamma_r: f64,
     /// LM iterations per round (between λrb updates and outlier rejections), ≥ 1. Default 100.
     pub round_iterations: u64,
     /// Most rounds, ≥ 1. Default 20.
     pub max_rounds: usize,
     /// A round ends when an accepted LM step lowers the cost by less than this fraction,
-    /// in (0, 1). Default 1e-9.
+    /// in (0, 1). Default 1e-7.
     pub cost_tolerance: f64,
     /// Linear solver of the LM step: `schur` (default) or `dense` (reference).
     pub linear_solver: LinearSolver,
     /// Fewest points (each seen at least twice) a moving body needs, ≥ 3. Default 3.
     pub min_points: usize,
+    /// κ: the smoothness reference point `d` is held within κ × the body's radius (the largest
+    /// distance of an inlier point from the centroid) by a penalty in the smoothness term; in
+    /// [1, 1000]. Default 4. Ours: unbounded, `d` can run off to infinity together with a
+    /// collapsing scale (a far reference point turning with the body cancels the camera's
+    /// path), a minimum with every pixel fitted and the body placed at the camera.
+    pub reference_radius_factor: f64,
+    /// A moving body whose fitted median depth differs from that of its ray-space estimates by
+    /// more than this factor (either way) is reported as [`Error::Degenerate`], and a point of
+    /// a moving body so far off its own ray-space depths is an outlier; in [1, 1e9].
+    /// Default 3. Ours: the scale of a moving body seen by one camera rests on the smoothness
+    /// prior alone and can run off on a short arc.
+    pub max_depth_ratio: f64,
 }
 
 impl Default for Params {
@@ -183,9 +205,11 @@ impl Default for Params {
             gamma_r: 3.0,
             round_iterations: 100,
             max_rounds: 20,
-            cost_tolerance: 1e-9,
+            cost_tolerance: 1e-7,
             linear_solver: LinearSolver::Schur,
             min_points: 3,
+            reference_radius_factor: 4.0,
+            max_depth_ratio: 3.0,
         }
     }
 }
@@ -248,6 +272,20 @@ impl Params {
         let t = self.cost_tolerance;
         if !(t.is_finite() && t > 0.0 && t < 1.0) {
             return Err(bad("cost_tolerance", format!("must be in (0, 1), is {t}")));
+        }
+        let k = self.reference_radius_factor;
+        if !(k.is_finite() && (1.0..=1000.0).contains(&k)) {
+            return Err(bad(
+                "reference_radius_factor",
+                format!("must be in [1, 1000], is {k}"),
+            ));
+        }
+        let m = self.max_depth_ratio;
+        if !(m.is_finite() && (1.0..=1e9).contains(&m)) {
+            return Err(bad(
+                "max_depth_ratio",
+                format!("must be in [1, 1e9], is {m}"),
+            ));
         }
         if self.min_points < 3 {
             return Err(bad(
@@ -451,25 +489,19 @@ fn adapt_lambda(pb: &mut BodyProblem<'_>, param: &BodyParam, params: &Params) ->
     true
 }
 
-/// One outlier pass; returns the number of newly rejected sightings and points.
-fn reject(
-    pb: &mut BodyProblem<'_>,
-    param: &mut BodyParam,
-    params: &Params,
-    min_points: usize,
-    range_limit: &mut Option<f64>,
-) -> usize {
+/// The robust mean pixel error of the used sightings and every sighting's error at `param`:
+/// for Gaussian pixel noise the error norm is Rayleigh, whose mean is 1.0645 × its median; the
+/// plain mean (the seed's word) is inflated by the very outliers it should expose and needs
+/// many rounds to shrink, so the smaller of the two is used. `None` with no used sighting.
+fn robust_mean_error(pb: &BodyProblem<'_>, param: &BodyParam) -> Option<(f64, Vec<Option<f64>>)> {
     let data = pb.data;
     let errors = pb.sighting_errors(param);
     let used: Vec<usize> = (0..data.sightings.len())
         .filter(|&k| pb.sighting_active[k] && pb.point_active[data.sightings[k].point])
         .collect();
     if used.is_empty() {
-        return 0;
+        return None;
     }
-    // The mean error of the inliers, estimated robustly: for Gaussian pixel noise the error
-    // norm is Rayleigh, whose mean is 1.0645 × its median. The plain mean (the seed's word)
-    // is inflated by the very outliers it should expose and needs many rounds to shrink.
     let mut sorted: Vec<f64> = used
         .iter()
         .map(|&k| errors[k].unwrap_or(f64::INFINITY))
@@ -481,6 +513,58 @@ fn reject(
         (1.0645 * median).min(plain)
     } else {
         plain
+    };
+    Some((mean, errors))
+}
+
+/// The outlier test at the start, before any Levenberg-Marquardt iteration (ours): the
+/// reprojection test of [`reject`] on the init's errors, but no point is rejected — a point
+/// that would keep fewer than two sightings keeps them all. (A looser bound, 9 × the robust
+/// mean, let enough outliers into the first round to cost 3 % of the good sightings.) Gross outliers (hundreds of
+/// pixels) would otherwise dominate the first round's squared cost and the first λrb, and pull
+/// the fit into a minimum in which good sightings look bad. A good sighting that fails this
+/// test on the rough init comes back at the first round's test. Returns the number rejected.
+fn reject_at_start(pb: &mut BodyProblem<'_>, param: &BodyParam, params: &Params) -> usize {
+    let Some((mean, errors)) = robust_mean_error(pb, param) else {
+        return 0;
+    };
+    let data = pb.data;
+    let limit = params.gamma_f * mean;
+    let mut newly = 0;
+    for pt in 0..data.points.len() {
+        if !pb.point_active[pt] {
+            continue;
+        }
+        let range = data.point_start[pt]..data.point_start[pt + 1];
+        let keep = range
+            .clone()
+            .filter(|&k| pb.sighting_active[k] && matches!(errors[k], Some(e) if e <= limit))
+            .count();
+        if keep < 2 {
+            continue;
+        }
+        for k in range {
+            if pb.sighting_active[k] && !matches!(errors[k], Some(e) if e <= limit) {
+                pb.sighting_active[k] = false;
+                newly += 1;
+            }
+        }
+    }
+    newly
+}
+
+/// One outlier pass; returns the number of newly rejected sightings and points.
+fn reject(
+    pb: &mut BodyProblem<'_>,
+    param: &mut BodyParam,
+    params: &Params,
+    min_points: usize,
+    range_limit: &mut Option<f64>,
+    rayspace_depth: &[Option<f64>],
+) -> usize {
+    let data = pb.data;
+    let Some((mean, errors)) = robust_mean_error(pb, param) else {
+        return 0;
     };
     // Every sighting of a used point is judged anew, so a good sighting rejected while the fit
     // was still poor comes back once the fit improves (ours; the seed does not say).
@@ -524,10 +608,17 @@ fn reject(
                     / (act.len() - 1) as f64
             })
             .collect();
+        // Robust location and scale (ours): the median and 1.4826 × the median absolute
+        // deviation. The plain mean and standard deviation are inflated by the very points
+        // they should expose: one point at near-infinite depth (rays nearly parallel over a
+        // short arc) among twenty put the limit beyond it.
         let limit = *range_limit.get_or_insert_with(|| {
-            let mu = m.iter().sum::<f64>() / m.len() as f64;
-            let sd = (m.iter().map(|x| (x - mu) * (x - mu)).sum::<f64>() / m.len() as f64).sqrt();
-            mu + params.gamma_r * sd
+            let mut sorted = m.clone();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted[sorted.len() / 2];
+            let mut dev: Vec<f64> = sorted.iter().map(|x| (x - median).abs()).collect();
+            dev.sort_by(f64::total_cmp);
+            median + params.gamma_r * 1.4826 * dev[dev.len() / 2]
         });
         let out: Vec<usize> = act
             .iter()
@@ -536,6 +627,49 @@ fn reject(
             .map(|(p, _)| *p)
             .collect();
         if act.len() - out.len() >= min_points {
+            for p in out {
+                pb.point_active[p] = false;
+                newly += 1;
+            }
+        }
+    }
+    // Depth test (ours): a point whose median fitted depth in its cameras is off its ray-space
+    // estimates' median depth by more than `max_depth_ratio` either way (a point along nearly
+    // parallel rays, placed far out or at the camera) is rejected. Only points with ray-space
+    // depths for at least two used sightings are judged.
+    if !rayspace_depth.is_empty() && !data.fixed_in_world {
+        let max = params.max_depth_ratio;
+        let mut out = vec![];
+        for pt in 0..data.points.len() {
+            if !pb.point_active[pt] {
+                continue;
+            }
+            let (mut fit, mut rs) = (vec![], vec![]);
+            for k in data.point_start[pt]..data.point_start[pt + 1] {
+                let Some(Some(z_rs)) = rayspace_depth.get(k) else {
+                    continue;
+                };
+                if !pb.sighting_active[k] {
+                    continue;
+                }
+                let sg = &data.sightings[k];
+                let q = param.rotations[sg.frame] * param.shape[pt] + param.translations[sg.frame];
+                let cam = &data.cams[sg.frame];
+                fit.push((cam.cam_from_w * (q - cam.center_in_w)).z);
+                rs.push(*z_rs);
+            }
+            if fit.len() < 2 {
+                continue;
+            }
+            fit.sort_by(f64::total_cmp);
+            rs.sort_by(f64::total_cmp);
+            let ratio = fit[fit.len() / 2] / rs[rs.len() / 2];
+            if !(ratio.is_finite() && ratio <= max && ratio >= 1.0 / max) {
+                out.push(pt);
+            }
+        }
+        let left = pb.point_active.iter().filter(|a| **a).count();
+        if left - out.len() >= min_points {
             for p in out {
                 pb.point_active[p] = false;
                 newly += 1;
@@ -569,6 +703,23 @@ fn median_depth(data: &BodyData, param: &BodyParam) -> f64 {
     }
     z.sort_by(f64::total_cmp);
     z[z.len() / 2]
+}
+
+/// ρ = κ × the largest distance of a used point from the body origin at `param` (the bound
+/// on the smoothness reference point, fixed during a round); infinite for a body fixed in w.
+fn reference_radius(pb: &BodyProblem<'_>, param: &BodyParam, params: &Params) -> f64 {
+    if pb.data.fixed_in_world {
+        return f64::INFINITY;
+    }
+    let r = (0..pb.data.points.len())
+        .filter(|&p| pb.point_active[p])
+        .map(|p| param.shape[p].norm())
+        .fold(0.0, f64::max);
+    if r.is_finite() && r > 0.0 {
+        params.reference_radius_factor * r
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Moves the body origin to the centroid of the used points (a moving body's gauge).
@@ -760,6 +911,7 @@ pub fn prepare_body(
         sighting_active,
         point_active,
         lambda: params.smoothness_weight_init,
+        reference_radius: f64::INFINITY,
     };
     // Sightings behind their camera at the start cannot be used: rejected.
     for (k, e) in pb.sighting_errors(&param).iter().enumerate() {
@@ -774,9 +926,17 @@ pub fn prepare_body(
         });
     }
     recenter(&pb, &mut param);
+    if params.reject_outliers {
+        reject_at_start(&mut pb, &param, params);
+    }
     if params.adapt_smoothness && !fixed_in_world {
         adapt_lambda(&mut pb, &param, params);
     }
+    let rayspace_depth = if fixed_in_world {
+        vec![]
+    } else {
+        rayspace_depths(&data, rayspace)
+    };
     Ok(PreparedBody {
         sighting_active: pb.sighting_active,
         sighting_usable: pb.sighting_usable,
@@ -786,7 +946,56 @@ pub fn prepare_body(
         initial: param,
         segment,
         params: params.clone(),
+        rayspace_depth,
     })
+}
+
+/// Per sighting: the depth, in its camera, of the point's ray-space estimate at that frame
+/// (`None` when there is none, or it is not in front of the camera).
+fn rayspace_depths(data: &BodyData, rayspace: &RaySpace) -> Vec<Option<f64>> {
+    data.sightings
+        .iter()
+        .map(|s| {
+            let pr = rayspace.points.get(data.points[s.point])?;
+            let frame = data.frames[s.frame];
+            let i = pr
+                .estimates
+                .binary_search_by_key(&frame, |e| e.frame)
+                .ok()?;
+            let cam = &data.cams[s.frame];
+            let z = (cam.cam_from_w * (pr.estimates[i].p_in_w.coords - cam.center_in_w)).z;
+            (z.is_finite() && z > 0.0).then_some(z)
+        })
+        .collect()
+}
+
+/// The fitted and the ray-space median depths of the used sightings that have both (`None`
+/// when none has).
+fn used_depths(
+    pb: &BodyProblem<'_>,
+    param: &BodyParam,
+    rayspace_depth: &[Option<f64>],
+) -> Option<(f64, f64)> {
+    let data = pb.data;
+    let (mut fit, mut rs) = (vec![], vec![]);
+    for (k, s) in data.sightings.iter().enumerate() {
+        if !(pb.sighting_active[k] && pb.point_active[s.point]) {
+            continue;
+        }
+        let Some(Some(z_rs)) = rayspace_depth.get(k) else {
+            continue;
+        };
+        let q = param.rotations[s.frame] * param.shape[s.point] + param.translations[s.frame];
+        let cam = &data.cams[s.frame];
+        fit.push((cam.cam_from_w * (q - cam.center_in_w)).z);
+        rs.push(*z_rs);
+    }
+    if fit.is_empty() {
+        return None;
+    }
+    fit.sort_by(f64::total_cmp);
+    rs.sort_by(f64::total_cmp);
+    Some((fit[fit.len() / 2], rs[rs.len() / 2]))
 }
 
 /// One body's problem set up by [`prepare_body`]: the data (cameras, sightings, the
@@ -803,6 +1012,9 @@ pub struct PreparedBody {
     lambda: f64,
     segment: SegmentIdx,
     params: Params,
+    /// Per sighting, the depth of its ray-space estimate (moving bodies; empty for a body
+    /// fixed in w), for the scale check.
+    rayspace_depth: Vec<Option<f64>>,
 }
 
 /// One sighting of a [`PreparedBody`], in its local numbering.
@@ -875,7 +1087,9 @@ impl PreparedBody {
     /// when a used sighting is behind its camera. Fails when `state` has the wrong sizes.
     pub fn cost(&self, state: &BodyParam) -> Result<f64, Error> {
         self.check_state(state)?;
-        Ok(self.problem().cost(state))
+        let mut pb = self.problem();
+        pb.reference_radius = reference_radius(&pb, state, &self.params);
+        Ok(pb.cost(state))
     }
 
     /// Runs the rounds of [`fit_body`] from [`PreparedBody::initial`]: the same result as
@@ -915,6 +1129,7 @@ impl PreparedBody {
             sighting_usable: self.sighting_usable.clone(),
             point_active: self.point_active.clone(),
             lambda: self.lambda,
+            reference_radius: f64::INFINITY,
         }
     }
 
@@ -966,6 +1181,7 @@ impl PreparedBody {
             params.max_rounds as u64,
         );
         for round in 0..params.max_rounds {
+            pb.reference_radius = reference_radius(&pb, &param, params);
             let solver = LevenbergMarquardt::new(params.linear_solver, params.cost_tolerance);
             let start = param.clone();
             let res = Executor::new(pb, solver)
@@ -978,6 +1194,7 @@ impl PreparedBody {
             let mut state = res.state;
             iterations += state.get_iter();
             let converged = res.solver.converged();
+            let trials = res.solver.trials();
             pb = res.problem.problem.ok_or_else(|| Error::Numerical {
                 reason: "the executor lost the problem".into(),
             })?;
@@ -987,33 +1204,61 @@ impl PreparedBody {
                 .ok_or_else(|| Error::Numerical {
                     reason: "the executor returned no parameters".into(),
                 })?;
-            if let Ok(mut t) = trace.0.lock() {
-                if let Some((it, c)) = t.last() {
-                    progress.message(&format!(
-                        "segment {segment}: round {round}, iteration {it}, cost {c:.4e}"
-                    ));
-                }
+            let last = trace.0.lock().ok().and_then(|mut t| {
+                let last = t.last().copied();
                 t.clear();
-            }
+                last
+            });
             progress.advance(1);
+            // Outliers first, then λrb on the cleaned reprojection cost (ours: the other order
+            // sets λrb from a cost that still holds the outliers just found).
             let mut changed = false;
-            if params.adapt_smoothness && !fixed_in_world {
-                changed |= adapt_lambda(&mut pb, &param, params);
-            }
+            let mut outliers_changed = 0;
             if params.reject_outliers {
-                changed |= reject(
+                outliers_changed = reject(
                     &mut pb,
                     &mut param,
                     params,
                     params.min_points,
                     &mut range_limit,
-                ) > 0;
+                    &self.rayspace_depth,
+                );
+                changed |= outliers_changed > 0;
+            }
+            let lambda_before = pb.lambda;
+            if params.adapt_smoothness && !fixed_in_world {
+                changed |= adapt_lambda(&mut pb, &param, params);
+            }
+            if let Some((it, c)) = last {
+                progress.message(&format!(
+                    "segment {segment}: round {round}, iteration {it}, cost {c:.4e}, {trials} \
+                     damping trials, converged {converged}, {outliers_changed} outlier \
+                     decisions changed, λrb {lambda_before:.3e} -> {:.3e}",
+                    pb.lambda
+                ));
             }
             if !changed && converged {
                 break;
             }
         }
         progress.finish();
+        // Scale check (ours): a moving body's scale is fixed only by the smoothness prior; on a
+        // short arc, or with few points left, it can run off (toward the cameras or to
+        // infinity) with every pixel still fitted. Such a body is reported as degenerate
+        // instead of being passed on.
+        if let Some((z_fit, z_rs)) = used_depths(&pb, &param, &self.rayspace_depth) {
+            let ratio = z_fit / z_rs;
+            let max = params.max_depth_ratio;
+            if !(ratio.is_finite() && ratio <= max && ratio >= 1.0 / max) {
+                return Err(Error::Degenerate {
+                    reason: format!(
+                        "segment {segment}: the fit puts the body at {ratio:.3} × the ray-space \
+                         depth (allowed 1/{max} to {max}): its scale is not determined by the \
+                         data (a short arc or too few points)"
+                    ),
+                });
+            }
+        }
         let body = finish_body(&pb, &param, segment, iterations)?;
         Ok((body, param))
     }
@@ -1149,6 +1394,43 @@ mod prepared_tests {
         assert!(pre.cost(pre.initial()).unwrap() > body.cost);
         let used = pre.sightings().iter().filter(|s| s.used).count();
         assert_eq!(2 * used + 6 * 11, body.residual_count);
+    }
+
+    /// A body whose fitted scale runs off (here: a start scaled ×10 about the cameras, which
+    /// leaves every pixel unchanged, and one LM iteration) is reported as degenerate, not
+    /// passed on; the same start within the allowed depth ratio is an ordinary result.
+    #[test]
+    fn a_body_at_the_wrong_scale_is_degenerate() {
+        let (obs, rs, seg) = testing::cube_scene(12, 0.02, 0.5);
+        let points = seg.members(0);
+        let params = Params {
+            adapt_smoothness: false,
+            reject_outliers: false,
+            round_iterations: 1,
+            max_rounds: 1,
+            ..small_params()
+        };
+        let pre = prepare_body(&obs, &rs, 0, &points, false, &[], &params).unwrap();
+        let cams = obs.cameras.as_ref().unwrap();
+        let scaled = |s: f64| {
+            let mut st = pre.initial().clone();
+            for (t, &f) in st.translations.iter_mut().zip(pre.frames()) {
+                let c = cams[f].center_in_w().coords;
+                *t = c + s * (*t - c);
+            }
+            for x in &mut st.shape {
+                *x *= s;
+            }
+            st.origin_in_body *= s;
+            st
+        };
+        match pre.fit_from(&scaled(10.0), &asfm_types::NoProgress) {
+            Err(Error::Degenerate { reason }) => {
+                assert!(reason.contains("ray-space depth"), "{reason}")
+            }
+            other => panic!("expected a degenerate body, got {other:?}"),
+        }
+        assert!(pre.fit_from(&scaled(1.5), &asfm_types::NoProgress).is_ok());
     }
 
     /// From a start other than the init (the init with the shape scaled about its centroid,

@@ -146,6 +146,11 @@ pub struct BodyProblem<'a> {
     pub(crate) point_active: Vec<bool>,
     /// λrb (ignored for a body fixed in w).
     pub(crate) lambda: f64,
+    /// ρ: the smoothness reference point `d` is held within this distance of the body origin
+    /// (the shape centroid) by the penalty `(F − 1) (‖d‖ − ρ)₊³ / ρ` added to the smoothness,
+    /// model units; infinite for no bound. Set per round from the shape (ours, see
+    /// [`crate::Params::reference_radius_factor`]).
+    pub(crate) reference_radius: f64,
 }
 
 /// The parts of the cost at one parameter value.
@@ -153,7 +158,8 @@ pub struct BodyProblem<'a> {
 pub(crate) struct CostParts {
     /// Σ ‖e‖² over the used sightings, pixels².
     pub reprojection: f64,
-    /// Unweighted smoothness Σ (‖log(R_b R_aᵀ)‖² + ‖t_b − t_a‖²).
+    /// Unweighted smoothness Σ (‖log(R_b R_aᵀ)‖² + ‖t_b − t_a‖²), plus the reference point's
+    /// bound `(F − 1)(‖d‖ − ρ)₊³ / ρ` (zero while `d` is within ρ).
     pub smoothness: f64,
     /// Number of used sightings.
     pub sightings: usize,
@@ -245,6 +251,11 @@ impl BodyProblem<'_> {
                     - p.translations[k]
                     - p.rotations[k] * p.origin_in_body)
                     .norm_squared();
+            }
+            let excess = (p.origin_in_body.norm() - self.reference_radius).max(0.0);
+            if excess > 0.0 {
+                smoothness +=
+                    (self.data.frames.len() - 1) as f64 * excess.powi(3) / self.reference_radius;
             }
         }
         Some(CostParts {
@@ -342,6 +353,24 @@ impl BodyProblem<'_> {
                     &tb,
                     &jd,
                 );
+            }
+            // The reference point's bound: with x = ‖d‖ − ρ > 0 outside the ball of radius ρ,
+            // e = √(λ (F − 1)/ρ) x^{3/2} d̂ (‖e‖² = λ (F − 1) x³/ρ; its Jacobian is continuous
+            // at the wall, so the linear model does not jump when d crosses it), reported as a
+            // block of frames 0, 1 with zero pose Jacobians.
+            let d = p.origin_in_body;
+            let norm = d.norm();
+            if norm > self.reference_radius {
+                let rho = self.reference_radius;
+                let w = sq * ((self.data.frames.len() - 1) as f64 / rho).sqrt();
+                let x = norm - rho;
+                let dh = d / norm;
+                let g = x * x.sqrt();
+                let e = w * g * dh;
+                let outer = dh * dh.transpose();
+                let jd = w * (1.5 * x.sqrt() * outer + (g / norm) * (Matrix3::identity() - outer));
+                let zero = SMatrix::<f64, 3, 6>::zeros();
+                smooth(0, e, &zero, &zero, &jd);
             }
         }
     }
@@ -470,83 +499,93 @@ impl BodyProblem<'_> {
         }
         let dim = 6 * nf + 3;
         let od = 6 * nf;
-        let mut s = DMatrix::<f64>::zeros(dim, dim);
-        let mut rhs = DVector::<f64>::zeros(dim);
-        let mut udd = n.u_dd;
-        for i in 0..3 {
-            udd[(i, i)] = Self::damp(udd[(i, i)], mu);
-        }
-        s.fixed_view_mut::<3, 3>(od, od).copy_from(&udd);
-        rhs.fixed_rows_mut::<3>(od).copy_from(&(-n.g_d));
-        for f in 0..nf {
-            s.fixed_view_mut::<6, 3>(6 * f, od).copy_from(&n.u_fd[f]);
-            s.fixed_view_mut::<3, 6>(od, 6 * f)
-                .copy_from(&n.u_fd[f].transpose());
-        }
-        for f in 0..nf {
-            let mut uf = n.u[f];
-            for i in 0..6 {
-                uf[(i, i)] = Self::damp(uf[(i, i)], mu);
-            }
-            s.fixed_view_mut::<6, 6>(6 * f, 6 * f).copy_from(&uf);
-            rhs.fixed_rows_mut::<6>(6 * f).copy_from(&(-n.g_pose[f]));
-            if f + 1 < nf {
-                s.fixed_view_mut::<6, 6>(6 * f, 6 * (f + 1))
-                    .copy_from(&n.u_next[f]);
-                s.fixed_view_mut::<6, 6>(6 * (f + 1), 6 * f)
-                    .copy_from(&n.u_next[f].transpose());
-            }
-        }
-        // Constraint coupling B = Σ W_p V_p⁻¹ (dim × 3), A = Σ V_p⁻¹, h = Σ V_p⁻¹ g_p.
+        // The reduced system, column-major, only its lower triangle is filled and read
+        // (`s[c * dim + r]`, r ≥ c); a diagonal 6 × 6 block is filled whole.
+        let mut s = vec![0.0f64; dim * dim];
+        let mut rhs = vec![0.0f64; dim];
+        // Constraint coupling B = Σ W_p V_p⁻¹ (dim × 3, column-major), A = Σ V_p⁻¹,
+        // h = Σ V_p⁻¹ g_p.
         let constrained = self.centroid_constrained();
-        let mut b = DMatrix::<f64>::zeros(dim, 3);
+        let mut b = vec![0.0f64; 3 * dim];
         let mut a = Matrix3::<f64>::zeros();
         let mut h = V3::zeros();
         let sightings = &self.data.sightings;
-        let mut y: Vec<Matrix6x3<f64>> = Vec::new();
+        // Per point: the frames of its used sightings and the stacked W_k and
+        // Y_k = W_k V_p⁻¹ (6m × 3 each). The fill −Σ W_j V_p⁻¹ W_iᵀ of the point is one
+        // product −W Yᵀ per pair of runs of consecutive frames (a track is mostly one run),
+        // written into the lower triangle by faer's matmul (sequential: the result does not
+        // depend on the thread count).
+        use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+        use faer::{Accum, Mat, MatMut, Par};
+        let mut frames: Vec<usize> = Vec::new();
+        let mut runs: Vec<(usize, usize)> = Vec::new();
         for pt in 0..np {
             if !self.point_active[pt] {
                 continue;
             }
-            let range = self.data.point_start[pt]..self.data.point_start[pt + 1];
             let vi = v_inv[pt];
             let gp = n.g_point[pt];
-            y.clear();
-            let ks: Vec<usize> = range.clone().filter(|&k| self.sighting_active[k]).collect();
-            for &k in &ks {
-                y.push(n.w[k] * vi);
-            }
-            for (i, &k) in ks.iter().enumerate() {
-                let fj = sightings[k].frame;
-                // rhs_j += W_jp V⁻¹ g_p   (b = −g_c + Σ W V⁻¹ g_p)
-                let t = y[i] * gp;
+            frames.clear();
+            let ks: Vec<usize> = (self.data.point_start[pt]..self.data.point_start[pt + 1])
+                .filter(|&k| self.sighting_active[k])
+                .collect();
+            let m = ks.len();
+            let mut wcat = Mat::<f64>::zeros(6 * m, 3);
+            let mut ycat = Mat::<f64>::zeros(6 * m, 3);
+            for (j, &k) in ks.iter().enumerate() {
+                let w = &n.w[k];
+                let y = w * vi;
+                for c in 0..3 {
+                    for r in 0..6 {
+                        wcat[(6 * j + r, c)] = w[(r, c)];
+                        ycat[(6 * j + r, c)] = y[(r, c)];
+                    }
+                }
+                let fi = sightings[k].frame;
+                frames.push(fi);
+                // rhs_i += Y_i g_p   (b = −g_c + Σ W V⁻¹ g_p), B_i += Y_i
+                let t = y * gp;
                 for r in 0..6 {
-                    rhs[6 * fj + r] += t[r];
+                    rhs[6 * fi + r] += t[r];
                 }
                 if constrained {
-                    let mut bv = b.fixed_view_mut::<6, 3>(6 * fj, 0);
-                    bv += y[i];
-                }
-                for (jx, &k2) in ks.iter().enumerate().skip(i) {
-                    let fk = sightings[k2].frame;
-                    let blk = y[i] * n.w[k2].transpose();
-                    if fk == fj {
-                        if jx == i {
-                            let mut sv = s.fixed_view_mut::<6, 6>(6 * fj, 6 * fj);
-                            sv -= blk;
-                        } else {
-                            let mut sv = s.fixed_view_mut::<6, 6>(6 * fj, 6 * fj);
-                            sv -= blk + blk.transpose();
+                    for c in 0..3 {
+                        for r in 0..6 {
+                            b[c * dim + 6 * fi + r] += y[(r, c)];
                         }
-                    } else {
-                        let (lo, hi, m) = if fj < fk {
-                            (fj, fk, blk)
-                        } else {
-                            (fk, fj, blk.transpose())
-                        };
-                        let mut sv = s.fixed_view_mut::<6, 6>(6 * lo, 6 * hi);
-                        sv -= m;
                     }
+                }
+            }
+            runs.clear();
+            for j in 0..m {
+                match runs.last_mut() {
+                    Some((start, len)) if frames[*start] + *len == frames[j] => *len += 1,
+                    _ => runs.push((j, 1)),
+                }
+            }
+            let mut sm = MatMut::from_column_major_slice_mut(&mut s[..], dim, dim);
+            for (ia, &(ja, la)) in runs.iter().enumerate() {
+                for &(jb, lb) in &runs[ia..] {
+                    // rows: run b's frames, columns: run a's frames (f_b ≥ f_a)
+                    let dst =
+                        sm.as_mut()
+                            .submatrix_mut(6 * frames[jb], 6 * frames[ja], 6 * lb, 6 * la);
+                    let structure = if ja == jb {
+                        BlockStructure::TriangularLower
+                    } else {
+                        BlockStructure::Rectangular
+                    };
+                    matmul(
+                        dst,
+                        structure,
+                        Accum::Add,
+                        wcat.as_ref().subrows(6 * jb, 6 * lb),
+                        BlockStructure::Rectangular,
+                        ycat.as_ref().subrows(6 * ja, 6 * la).transpose(),
+                        BlockStructure::Rectangular,
+                        -1.0,
+                        Par::Seq,
+                    );
                 }
             }
             if constrained {
@@ -554,37 +593,83 @@ impl BodyProblem<'_> {
                 h += vi * gp;
             }
         }
-        // Mirror the upper triangle of the Schur fill (off-diagonal frame pairs).
-        for fj in 0..nf {
-            for fk in fj + 1..nf {
-                let blk = s.fixed_view::<6, 6>(6 * fj, 6 * fk).into_owned();
-                s.fixed_view_mut::<6, 6>(6 * fk, 6 * fj)
-                    .copy_from(&blk.transpose());
+        // The pose blocks: damped U on the diagonal, the smoothness coupling below it, the
+        // reference point's row.
+        let add_block = |s: &mut [f64],
+                         row: usize,
+                         col: usize,
+                         m: &dyn Fn(usize, usize) -> f64,
+                         rows: usize,
+                         cols: usize| {
+            for c in 0..cols {
+                for r in 0..rows {
+                    s[(col + c) * dim + row + r] += m(r, c);
+                }
             }
+        };
+        for f in 0..nf {
+            let mut uf = n.u[f];
+            for i in 0..6 {
+                uf[(i, i)] = Self::damp(uf[(i, i)], mu);
+            }
+            add_block(&mut s, 6 * f, 6 * f, &|r, c| uf[(r, c)], 6, 6);
+            if f + 1 < nf {
+                let un = &n.u_next[f];
+                add_block(&mut s, 6 * (f + 1), 6 * f, &|r, c| un[(c, r)], 6, 6);
+            }
+            let ufd = &n.u_fd[f];
+            add_block(&mut s, od, 6 * f, &|r, c| ufd[(c, r)], 3, 6);
+            for r in 0..6 {
+                rhs[6 * f + r] -= n.g_pose[f][r];
+            }
+        }
+        let mut udd = n.u_dd;
+        for i in 0..3 {
+            udd[(i, i)] = Self::damp(udd[(i, i)], mu);
+        }
+        add_block(&mut s, od, od, &|r, c| udd[(r, c)], 3, 3);
+        for r in 0..3 {
+            rhs[od + r] -= n.g_d[r];
         }
         let mut a_inv = Matrix3::zeros();
         if constrained {
             a_inv = a.try_inverse()?;
-            // (S + B A⁻¹ Bᵀ) c = b − B A⁻¹ h
-            let bai = &b * nalgebra::DMatrix::from_column_slice(3, 3, a_inv.as_slice());
-            s += &bai * b.transpose();
-            rhs -= &bai * DVector::from_column_slice(h.as_slice());
+            // (S + B A⁻¹ Bᵀ) c = b − B A⁻¹ h  (lower triangle of the rank-3 update)
+            let mut bai = vec![0.0f64; 3 * dim];
+            for c in 0..3 {
+                for j in 0..3 {
+                    let v = a_inv[(j, c)];
+                    for r in 0..dim {
+                        bai[c * dim + r] += b[j * dim + r] * v;
+                    }
+                }
+            }
+            for c in 0..dim {
+                let (b0, b1, b2) = (b[c], b[dim + c], b[2 * dim + c]);
+                let col = &mut s[c * dim..(c + 1) * dim];
+                for r in c..dim {
+                    col[r] += bai[r] * b0 + bai[dim + r] * b1 + bai[2 * dim + r] * b2;
+                }
+            }
+            for r in 0..dim {
+                rhs[r] -= bai[r] * h[0] + bai[dim + r] * h[1] + bai[2 * dim + r] * h[2];
+            }
         }
-        // Rotation gauge: the first frame's rotation is pinned.
-        for r in 0..3 {
-            s.row_mut(r).fill(0.0);
-            s.column_mut(r).fill(0.0);
-            s[(r, r)] = 1.0;
-            rhs[r] = 0.0;
+        // Rotation gauge: the first frame's rotation is pinned (rows and columns 0..3 of the
+        // lower triangle are those columns' entries).
+        for c in 0..3 {
+            s[c * dim..(c + 1) * dim].fill(0.0);
+            s[c * dim + c] = 1.0;
+            rhs[c] = 0.0;
         }
-        let c = cholesky_solve(&s, &rhs)?;
+        let c = cholesky_solve_lower(&mut s, rhs)?;
         let dc: Vec<Vector6<f64>> = (0..nf)
-            .map(|f| Vector6::from_iterator(c.rows(6 * f, 6).iter().copied()))
+            .map(|f| Vector6::from_column_slice(&c[6 * f..6 * f + 6]))
             .collect();
         // ν = −A⁻¹ (Bᵀ c + h)
         let nu = if constrained {
-            let btc = b.transpose() * &c;
-            -(a_inv * (V3::new(btc[0], btc[1], btc[2]) + h))
+            let btc = V3::from_fn(|k, _| (0..dim).map(|r| b[k * dim + r] * c[r]).sum::<f64>());
+            -(a_inv * (btc + h))
         } else {
             V3::zeros()
         };
@@ -814,18 +899,22 @@ pub(crate) struct Step {
     pub predicted: f64,
 }
 
-/// Solves the symmetric positive definite system `S x = b` by a dense Cholesky (faer's
-/// blocked left-looking factorization, sequential so the result does not depend on the thread
-/// count). `None` when `S` is not positive definite.
-pub(crate) fn cholesky_solve(s: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
+/// Solves the symmetric positive definite system `S x = b` in place by a dense Cholesky
+/// (faer's blocked factorization, sequential so the result does not depend on the thread
+/// count). `s` is `n × n` column-major of which only the lower triangle is read (and
+/// overwritten by the factor). `None` when `S` is not positive definite.
+pub(crate) fn cholesky_solve_lower(s: &mut [f64], b: Vec<f64>) -> Option<Vec<f64>> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt::{factor, solve};
-    use faer::{Conj, Mat, Par};
-    let n = s.nrows();
+    use faer::{Conj, MatMut, Par};
+    let n = b.len();
     if n == 0 {
-        return Some(DVector::zeros(0));
+        return Some(b);
     }
-    let mut a = Mat::<f64>::from_fn(n, n, |i, j| s[(i, j)]);
+    if s.len() != n * n {
+        return None;
+    }
+    let mut a = MatMut::from_column_major_slice_mut(s, n, n);
     let mut buf = MemBuffer::new(factor::cholesky_in_place_scratch::<f64>(
         n,
         Par::Seq,
@@ -839,15 +928,14 @@ pub(crate) fn cholesky_solve(s: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVect
         Default::default(),
     )
     .ok()?;
-    let mut x = Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
+    let mut x = b;
     let mut buf2 = MemBuffer::new(solve::solve_in_place_scratch::<f64>(n, 1, Par::Seq));
     solve::solve_in_place_with_conj(
         a.as_ref(),
         Conj::No,
-        x.as_mut(),
+        MatMut::from_column_major_slice_mut(&mut x, n, 1),
         Par::Seq,
         MemStack::new(&mut buf2),
     );
-    let out = DVector::from_fn(n, |i, _| x[(i, 0)]);
-    out.iter().all(|v| v.is_finite()).then_some(out)
+    x.iter().all(|v| v.is_finite()).then_some(x)
 }

@@ -41,6 +41,8 @@ pub struct LevenbergMarquardt {
     nu: f64,
     converged: bool,
     stalled: bool,
+    /// Linear solves (damping trials) so far.
+    trials: u64,
 }
 
 impl LevenbergMarquardt {
@@ -53,7 +55,13 @@ impl LevenbergMarquardt {
             nu: 2.0,
             converged: false,
             stalled: false,
+            trials: 0,
         }
+    }
+
+    /// Number of damped linear solves (damping trials) so far, accepted or not.
+    pub fn trials(&self) -> u64 {
+        self.trials
     }
 
     /// Whether the last run ended by the convergence test (not the iteration limit).
@@ -113,6 +121,7 @@ impl<'a> Solver<BodyProblem<'a>, LmState> for LevenbergMarquardt {
         let cost = state.get_cost();
         let normal = pb.normal(&param);
         for _ in 0..60 {
+            self.trials += 1;
             let step = match self.linear {
                 LinearSolver::Schur => pb.step_schur(&normal, self.mu),
                 LinearSolver::Dense => pb.step_dense(&normal, self.mu),

@@ -36,6 +36,8 @@ fn problem(data: &BodyData, lambda: f64) -> BodyProblem<'_> {
         sighting_usable: vec![true; data.sightings.len()],
         point_active: vec![true; data.points.len()],
         lambda,
+        // below ‖d‖ = 1.34 of `cube_problem`, so the bound's residual is exercised
+        reference_radius: 0.5,
     }
 }
 
@@ -83,6 +85,26 @@ fn analytic_jacobian_matches_central_differences() {
         // The residual vector squared is the cost.
         assert!((e0.norm_squared() - pb.cost(&param)).abs() <= 1e-9 * pb.cost(&param));
     }
+}
+
+/// The reference point's bound adds `λ (F − 1)(‖d‖ − ρ)³ / ρ` to the cost outside the ball
+/// of radius ρ and nothing inside.
+#[test]
+fn reference_point_bound_penalizes_only_outside() {
+    let (data, param) = cube_problem(false);
+    let mut pb = problem(&data, 7.0);
+    let bounded = pb.cost(&param);
+    pb.reference_radius = f64::INFINITY;
+    let free = pb.cost(&param);
+    let excess = param.origin_in_body.norm() - 0.5;
+    let expect = 7.0 * (data.frames.len() - 1) as f64 * excess.powi(3) / 0.5;
+    assert!(
+        ((bounded - free) - expect).abs() <= 1e-9 * expect,
+        "penalty {} vs {expect}",
+        bounded - free
+    );
+    pb.reference_radius = 2.0; // ‖d‖ = 1.34 inside
+    assert_eq!(pb.cost(&param), free);
 }
 
 #[test]
@@ -174,4 +196,39 @@ fn serde_json_like_default() -> Params {
     let empty: Vec<(String, String)> = vec![];
     let de = MapDeserializer::<_, DeError>::new(empty.into_iter());
     Params::deserialize(de).unwrap()
+}
+
+/// The range test (γr) uses the median and the median absolute deviation: three points at
+/// 10⁵ units among 26 (points seen along nearly parallel rays on a short arc) are rejected,
+/// the others kept. With the mean and standard deviation the far points inflate the limit to
+/// beyond themselves.
+#[test]
+fn range_test_rejects_a_few_far_points() {
+    let (data, mut param) = cube_problem(false);
+    let mut pb = problem(&data, 1.0);
+    let far = [4usize, 11, 19];
+    // Far behind the body as the orbiting cameras see it (in front of every camera).
+    for (i, &p) in far.iter().enumerate() {
+        let a = 0.5 + 0.15 * i as f64;
+        let in_w = -1e5 * V3::new(a.cos(), a.sin(), 0.2);
+        param.shape[p] = param.rotations[0].inverse() * in_w;
+    }
+    let params = Params {
+        gamma_f: 1e12, // no sighting is rejected: only the range test acts
+        ..Params::default()
+    };
+    assert!(
+        pb.sighting_errors(&param).iter().all(|e| e.is_some()),
+        "a far point fell behind a camera: the test would not isolate the range test"
+    );
+    let mut limit = None;
+    reject(&mut pb, &mut param, &params, 3, &mut limit, &[]);
+    for p in 0..data.points.len() {
+        assert_eq!(
+            pb.point_active[p],
+            !far.contains(&p),
+            "point {p}: active {} (range limit {limit:?})",
+            pb.point_active[p]
+        );
+    }
 }

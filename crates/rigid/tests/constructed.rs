@@ -208,3 +208,27 @@ fn schur_and_dense_lm_reach_the_same_cost() {
         dense.cost
     );
 }
+
+/// Collinear points leave the rotation about their line free: no panic, and either a clear
+/// degenerate-body error or a result that fits the pixels (the documented degenerate result).
+#[test]
+fn collinear_points_never_panic() {
+    let frames = 10;
+    let shape: Vec<P3> = (0..8)
+        .map(|i| P3::new(0.5 * i as f64 - 2.0, 0.0, 0.0))
+        .collect();
+    let poses = testing::turning_poses(frames, 0.03);
+    let cams = testing::orbit_cameras(frames);
+    let obs = testing::observe(&cams, &poses, &shape, 0.3, 13);
+    let rs = testing::rayspace_from_positions(&obs, |f, p| poses[f] * shape[p], |_| false, 0.2, 5);
+    let pts: Vec<usize> = (0..shape.len()).collect();
+    match fit_body(&obs, &rs, 0, &pts, false, &quick(), &NoProgress) {
+        Ok(body) => assert!(
+            body.reprojection_rms_px < 1.0,
+            "collinear body fitted at {} px",
+            body.reprojection_rms_px
+        ),
+        Err(Error::Degenerate { .. }) => {}
+        Err(e) => panic!("expected a fit or a degenerate-body error, got {e}"),
+    }
+}

@@ -9,10 +9,13 @@ use asfm_types::{GroundTruth, NoProgress, Observations, RigidBodies};
 use std::collections::{BTreeMap, BTreeSet};
 
 fn scene(outlier_fraction: f64) -> (Observations, GroundTruth) {
-    let p = asfm_sim::Params {
+    scene_with(asfm_sim::Params {
         outlier_fraction,
         ..Default::default()
-    };
+    })
+}
+
+fn scene_with(p: asfm_sim::Params) -> (Observations, GroundTruth) {
     let out = asfm_sim::run(&asfm_sim::Input::default(), &p, &NoProgress).expect("sim runs");
     (out.observations, out.truth)
 }
@@ -161,9 +164,11 @@ fn oracle_segments_on_the_default_nmc_scene() {
     );
 }
 
+/// Issue 6: with 5 % gross outliers (uniform random pixels) ≥ 95 % of them rejected and ≤ 1 %
+/// of the good sightings. Regression: λrb was set from the cost with the outliers still in
+/// (6 × 10⁹), and the over-smoothed fit rejected 17 % of the good sightings; then the free
+/// smoothness reference point ran off (‖d‖ ≈ 10⁶) and one part collapsed onto the cameras.
 #[test]
-#[ignore = "issue 6 not met yet: with 5 % gross outliers every outlier is rejected but 17 % of \
-            the good sightings too (moving bodies end in a poor minimum); about 5 min in dev"]
 fn gross_outliers_are_rejected() {
     let (obs, truth) = scene(0.05);
     let bodies = fit(&obs, &truth);
@@ -223,4 +228,56 @@ fn gross_outliers_are_rejected() {
         "overall E3D {:.4} % with outliers",
         100.0 * all
     );
+}
+
+/// Issue 6, short arcs: at 25 % completion of the NMC ellipse (a quarter turn of the camera
+/// around the satellite) every part is still placed at the right depth and shape: the fit may
+/// lose accuracy (less parallax) but never runs off (the pipeline's sweep had E3D up to
+/// 3.5 × 10⁶ there; with the true parts the worst part is a few percent).
+#[test]
+fn short_arc_quarter_completion_gives_sane_bodies() {
+    let (obs, truth) = scene_with(asfm_sim::Params {
+        completion: 0.25,
+        ..Default::default()
+    });
+    let bodies = fit(&obs, &truth);
+    assert!(
+        bodies.failures.is_empty(),
+        "failures: {:?}",
+        bodies.failures
+    );
+    let (per, all) = e3d(&bodies, &truth, &obs);
+    eprintln!(
+        "25 % completion: E3D per part {per:?}, overall {:.4} %",
+        100.0 * all
+    );
+    for b in &bodies.bodies {
+        // depth scale of the inliers about the cameras, calc / true
+        let (mut st, mut sc) = (0.0, 0.0);
+        for (i, &f) in b.frames.iter().enumerate() {
+            let c = obs.cameras.as_ref().unwrap()[f].center_in_w();
+            for (j, &p) in b.points.iter().enumerate() {
+                if b.inlier[j] && obs.tracks.is_visible(f, p) {
+                    st += (truth.point_in_w(f, p).unwrap() - c).norm();
+                    sc += (b.w_from_body[i] * b.shape_in_body[j] - c).norm();
+                }
+            }
+        }
+        assert!(
+            (sc / st - 1.0).abs() < 0.05,
+            "part {}: depth scale {:.4}",
+            b.segment,
+            sc / st
+        );
+        assert!(
+            b.reprojection_rms_px < 1.0,
+            "part {}: rms {:.3} px",
+            b.segment,
+            b.reprojection_rms_px
+        );
+    }
+    for (part, e) in &per {
+        assert!(*e <= 0.1, "part {part}: E3D {:.3} % > 10 %", 100.0 * e);
+    }
+    assert!(all <= 0.05, "overall E3D {:.3} % > 5 %", 100.0 * all);
 }
