@@ -31,14 +31,18 @@ except ImportError:  # setup.sh says so; the Ceres row is skipped
     pyceres = None
 
 
+CLOCK = time.process_time if os.environ.get("PEERS_CLOCK") == "cpu" else time.perf_counter
+
+
 def median_time(runs, f):
-    """Warm-up, then `runs` timed calls: (median seconds, last result)."""
+    """Warm-up, then `runs` timed calls: (median seconds, last result). Wall time, or the
+    process's CPU time with PEERS_CLOCK=cpu (as asfm-peers)."""
     out = f()
     times = []
     for _ in range(runs):
-        t = time.perf_counter()
+        t = CLOCK()
         out = f()
-        times.append(time.perf_counter() - t)
+        times.append(CLOCK() - t)
     return float(np.median(times)), out
 
 
@@ -82,55 +86,106 @@ def task_svd(data, runs, info):
 
 
 def task_spectral(data, runs, info):
-    from sklearn.cluster import SpectralClustering
+    """The segment stage's spectral step on its largest affinity component, three ways:
+
+    - the same algorithm as asfm from the same starts: sklearn.manifold.spectral_embedding
+      (ARPACK, normalized Laplacian, the same k eigenvectors, drop_first=False), the rows
+      normalized (Ng-Jordan-Weiss, as asfm), then sklearn KMeans (Lloyd, tol=0: until no label
+      changes, asfm's iteration cap) from each of asfm's k-means++ starts (exported rows),
+      lowest inertia kept;
+    - the same algorithm with scikit-learn's own k-means++ starts (the same number of
+      restarts), the way a user would run it;
+    - sklearn.cluster.SpectralClustering(affinity='precomputed') as a reference (it clusters
+      D^{-1/2} u without the row normalization, so it is not the same algorithm).
+    """
+    from sklearn.cluster import KMeans, SpectralClustering
+    from sklearn.manifold import spectral_embedding
     from sklearn.metrics import adjusted_rand_score
 
     rows = np.load(os.path.join(data, "spectral_rows.npy"))
     cols = np.load(os.path.join(data, "spectral_cols.npy"))
     wts = np.load(os.path.join(data, "spectral_weights.npy"))
-    labels_asfm = np.load(os.path.join(data, "spectral_labels_asfm.npy"))
     truth = np.load(os.path.join(data, "spectral_labels_truth.npy"))
-    n, k = info["nodes"], info["k"]
+    n = info["nodes"]
     a = sp.csr_matrix((wts, (rows, cols)), shape=(n, n))
+    sqrt_deg = np.sqrt(np.asarray(a.sum(axis=1)).ravel())
+    restarts = info.get("kmeans_restarts", 10)
+    max_iter = info.get("kmeans_max_iterations", 100)
 
-    def fit(kk):
-        sc = SpectralClustering(n_clusters=kk, affinity="precomputed", assign_labels="kmeans",
-                                random_state=0, n_init=10)
-        return sc.fit_predict(a)
+    def inertia(x, lab):
+        return float(sum(((x[lab == j] - x[lab == j].mean(0)) ** 2).sum() for j in np.unique(lab)))
 
-    t, labels = median_time(runs, lambda: fit(k))
-    ari = adjusted_rand_score(labels_asfm, labels)
-    note = (f"ARI(asfm, sklearn) = {ari:.3f}; vs truth: asfm {adjusted_rand_score(truth, labels_asfm):.3f},"
-            f" sklearn {adjusted_rand_score(truth, labels):.3f}")
-    rows = [dict(peer="sklearn SpectralClustering (arpack, k-means)", peer_s=t, agreement=note,
-                 ok=ari >= 0.99, target=0.2)]
+    out, notes = [], []
+    cases = [("", info["k"], info["asfm_s"], f"{n} nodes, k = {info['k']} (stage)")]
     if "k_true" in info:
-        kt = info["k_true"]
-        labels_kt = np.load(os.path.join(data, "spectral_labels_asfm_ktrue.npy"))
-        t2, lab2 = median_time(runs, lambda: fit(kt))
-        ari2 = adjusted_rand_score(labels_kt, lab2)
-        note2 = (f"ARI(asfm, sklearn) = {ari2:.3f}; vs truth: asfm {adjusted_rand_score(truth, labels_kt):.3f},"
-                 f" sklearn {adjusted_rand_score(truth, lab2):.3f}")
-        rows.append(dict(peer="sklearn SpectralClustering (arpack, k-means)", peer_s=t2,
-                         asfm_s=info["asfm_ktrue_s"], size=f"{n} nodes, k = {kt} (true parts)",
-                         agreement=note2, ok=ari2 >= 0.99, target=0.2))
-    # diagnostic: sklearn's embedding with asfm's (Ng-Jordan-Weiss) row normalization, then
-    # sklearn's k-means. Row-normalizing D^{-1/2} u equals row-normalizing u, so this is asfm's
-    # embedding; what differs from asfm is then only the k-means.
-    from sklearn.cluster import KMeans
-    from sklearn.manifold import spectral_embedding
+        cases.append(("_ktrue", info["k_true"], info["asfm_ktrue_s"], f"{n} nodes, k = {info['k_true']} (true parts)"))
+    for tag, k, asfm_s, size in cases:
+        labels_asfm = np.load(os.path.join(data, f"spectral_labels_asfm{'_ktrue' if tag else ''}.npy"))
+        have_starts = os.path.exists(os.path.join(data, f"spectral_kmeans_starts{tag}.npy"))
 
-    notes = []
-    for kk, lab_asfm in [(k, labels_asfm)] + ([(info["k_true"], labels_kt)] if "k_true" in info else []):
-        t_emb, emb = median_time(runs, lambda: spectral_embedding(
-            a, n_components=kk, norm_laplacian=True, drop_first=False, random_state=0))
-        emb = emb / np.linalg.norm(emb, axis=1, keepdims=True)
-        t_km, lab = median_time(runs, lambda: KMeans(n_clusters=kk, n_init=10, random_state=0)
-                                .fit_predict(emb))
-        notes.append(f"k = {kk}: ARI(asfm, sklearn embedding + NJW row normalization + sklearn k-means)"
-                     f" = {adjusted_rand_score(lab_asfm, lab):.3f}; sklearn's parts: embedding (ARPACK"
-                     f" shift-invert) {t_emb * 1e3:.0f} ms, k-means (10 inits) {t_km * 1e3:.0f} ms")
-    return rows, notes
+        def embed():
+            emb = spectral_embedding(a, n_components=k, norm_laplacian=True, drop_first=False,
+                                     random_state=0)
+            return emb / np.linalg.norm(emb, axis=1, keepdims=True)
+
+        t_emb, e = median_time(runs, embed)
+        # the embeddings span the same space? (asfm's u vs sklearn's D^{-1/2} u, undone)
+        angle = float("nan")
+        if os.path.exists(os.path.join(data, f"spectral_embedding_asfm{tag}.npy")):
+            u_asfm = np.load(os.path.join(data, f"spectral_embedding_asfm{tag}.npy"))
+            raw = spectral_embedding(a, n_components=k, norm_laplacian=True, drop_first=False,
+                                     random_state=0) * sqrt_deg[:, None]
+            qa, _ = np.linalg.qr(u_asfm)
+            qs, _ = np.linalg.qr(raw)
+            cos = np.linalg.svd(qa.T @ qs, compute_uv=False).min()
+            angle = float(np.sqrt(max(0.0, 1.0 - cos * cos)))
+        inertia_asfm = inertia(e, labels_asfm)
+        if have_starts:
+            starts = np.load(os.path.join(data, f"spectral_kmeans_starts{tag}.npy"))
+
+            def same_starts():
+                best = None
+                for st in starts:
+                    km = KMeans(n_clusters=k, init=e[st], n_init=1, tol=0.0, max_iter=max_iter).fit(e)
+                    if best is None or km.inertia_ < best.inertia_:
+                        best = km
+                return best
+
+            t_km, km = median_time(runs, same_starts)
+            ari = adjusted_rand_score(labels_asfm, km.labels_)
+            out.append(dict(
+                peer=f"spectral_embedding (ARPACK) + NJW rows + KMeans from asfm's {len(starts)} k-means++ starts",
+                peer_s=t_emb + t_km, asfm_s=asfm_s, size=size,
+                what="the stage's split: Lanczos embedding + NJW rows + k-means (same starts)",
+                agreement=(f"ARI {ari:.4f}; inertia asfm {inertia_asfm:.4f} vs sklearn {km.inertia_:.4f};"
+                           f" subspace sin∠ {angle:.1e}; vs truth: asfm {adjusted_rand_score(truth, labels_asfm):.3f}"),
+                ok=ari >= 0.99, target=0.2))
+        t_own, km_own = median_time(runs, lambda: KMeans(n_clusters=k, n_init=restarts, tol=0.0,
+                                                           max_iter=max_iter, random_state=0).fit(e))
+        km_other = KMeans(n_clusters=k, n_init=restarts, tol=0.0, max_iter=max_iter, random_state=1).fit(e)
+        ari_own = adjusted_rand_score(labels_asfm, km_own.labels_)
+        out.append(dict(
+            peer=f"spectral_embedding (ARPACK) + NJW rows + KMeans (its own k-means++, n_init={restarts})",
+            peer_s=t_emb + t_own, asfm_s=asfm_s, size=size,
+            what="the stage's split (own starts on each side)",
+            agreement=(f"ARI {ari_own:.3f}; inertia asfm {inertia_asfm:.4f} vs sklearn {km_own.inertia_:.4f};"
+                       f" sklearn vs itself with another seed: ARI {adjusted_rand_score(km_own.labels_, km_other.labels_):.3f}"),
+            ok=ari_own >= 0.99, target=0.2))
+
+        def reference():
+            return SpectralClustering(n_clusters=k, affinity="precomputed", assign_labels="kmeans",
+                                      random_state=0, n_init=restarts).fit_predict(a)
+
+        t_ref, lab_ref = median_time(runs, reference)
+        out.append(dict(
+            peer="SpectralClustering (reference: no row normalization)", peer_s=t_ref, asfm_s=asfm_s,
+            size=size, what="the stage's split",
+            agreement=f"ARI {adjusted_rand_score(labels_asfm, lab_ref):.3f} (a different algorithm)",
+            ok=True, target=0.2))
+        notes.append(f"k = {k}: sklearn's parts: embedding (ARPACK shift-invert) {t_emb * 1e3:.1f} ms, "
+                     f"KMeans from asfm's starts {t_km * 1e3 if have_starts else float('nan'):.1f} ms, "
+                     f"KMeans n_init={restarts} {t_own * 1e3:.1f} ms")
+    return out, notes
 
 
 # ---------------------------------------------------------------------------------------------
@@ -632,9 +687,9 @@ def main():
             notes.extend(f"spectral: {m}" for m in more)
             notes.append(f"spectral: asfm_segment::split_component vs the stage's own labels: "
                          f"ARI {info['ari_component_vs_stage']:.3f}; component {info['component']} of "
-                         f"{info['components']}; of asfm's {info['asfm_s'] * 1e3:.0f} ms (k = {info['k']}) the eigensolver "
-                         f"(Chebyshev-filtered subspace iteration) takes {info.get('eigen_s', float('nan')) * 1e3:.0f} ms,"
-                         f" linfa k-means (10 restarts) the rest")
+                         f"{info['components']}; asfm's parts (k = {info['k']}): Lanczos embedding "
+                         f"{info.get('eigen_s', float('nan')) * 1e3:.1f} ms, k-means ({info.get('kmeans_restarts', 10)} restarts) "
+                         f"{info.get('kmeans_s', float('nan')) * 1e3:.1f} ms")
         elif name == "rigid":
             got, more = task_rigid(args.data, args.runs, info, max(threads, 1), args.scipy_fd)
             notes.extend(more)
@@ -652,7 +707,8 @@ def main():
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
     print(f"# Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
           f"scikit-learn {sklearn.__version__}, pyceres {getattr(pyceres, '__version__', 'absent') if pyceres else 'absent'}")
-    print(f"# scene: {asfm['scene']}; medians of {asfm['runs']} (asfm) / {args.runs} (peers) runs")
+    print(f"# scene: {asfm['scene']}; medians of {asfm['runs']} (asfm) / {args.runs} (peers) runs; "
+          f"clock: {asfm.get('clock', 'wall')} (asfm) / {'cpu' if CLOCK is time.process_time else 'wall'} (peers)")
     print()
     print("| task | size | asfm | peer | asfm time | peer time | ratio | target | agreement |")
     print("|---|---|---|---|---:|---:|---:|---:|---|")

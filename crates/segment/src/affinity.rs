@@ -57,10 +57,12 @@ impl FrameSets {
     }
 }
 
-/// Dense frame-major storage of one value per (frame, point) with a visibility set.
+/// Dense point-major storage of one value per (frame, point) with a visibility set (a
+/// point's frames are contiguous, so a pair's loop over its common frames reads two short
+/// runs of memory).
 #[derive(Debug, Clone)]
 pub(crate) struct PerSighting<const D: usize> {
-    points: usize,
+    frames: usize,
     values: Vec<[f64; D]>,
     pub(crate) sets: FrameSets,
 }
@@ -76,13 +78,13 @@ impl<const D: usize> PerSighting<D> {
         for f in 0..frames {
             for p in 0..points {
                 if let Some(v) = get(f, p) {
-                    values[f * points + p] = v;
+                    values[p * frames + f] = v;
                 }
             }
         }
         let sets = FrameSets::new(frames, points, |f, p| get(f, p).is_some());
         Self {
-            points,
+            frames,
             values,
             sets,
         }
@@ -90,7 +92,7 @@ impl<const D: usize> PerSighting<D> {
 
     #[inline]
     fn at(&self, f: usize, p: usize) -> &[f64; D] {
-        &self.values[f * self.points + p]
+        &self.values[p * self.frames + f]
     }
 }
 
@@ -198,7 +200,11 @@ where
 
 /// Like [`nearest_lists`] for a dissimilarity that comes with a proximity: among the
 /// `candidates` nearest others by proximity, the `keep` smallest by dissimilarity (all
-/// candidates when `keep == 0`).
+/// candidates when `keep == 0`). `dissim` must be symmetric bit for bit
+/// (`dissim(p, q) == dissim(q, p)`): with a candidate cap, every unordered pair is computed
+/// once and offered to both rows' bounded candidate sets (the set of the `candidates`
+/// smallest `(proximity, q)` is unique, so the result is that of the row-by-row scan, on any
+/// thread count).
 pub(crate) fn nearest_local_lists<F>(
     active: &[usize],
     candidates: usize,
@@ -208,35 +214,134 @@ pub(crate) fn nearest_local_lists<F>(
 where
     F: Fn(usize, usize) -> Option<(f64, f64)> + Sync,
 {
-    active
-        .par_iter()
-        .map(|&p| {
-            let mut row: Vec<(usize, f64, f64)> = active
-                .iter()
-                .filter(|&&q| q != p)
-                .filter_map(|&q| {
-                    dissim(p, q)
-                        .filter(|(a, x)| a.is_finite() && x.is_finite())
-                        .map(|(a, x)| (q, a, x))
-                })
-                .collect();
-            let by_proximity = |a: &(usize, f64, f64), b: &(usize, f64, f64)| {
-                a.1.total_cmp(&b.1).then(a.0.cmp(&b.0))
-            };
-            if candidates > 0 && row.len() > candidates {
+    let by_proximity =
+        |a: &(usize, f64, f64), b: &(usize, f64, f64)| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0));
+    let finish = |row: Vec<(usize, f64, f64)>| -> Vec<(usize, f64)> {
+        let mut row: Vec<(usize, f64)> = row.into_iter().map(|(q, _, x)| (q, x)).collect();
+        let cmp = |a: &(usize, f64), b: &(usize, f64)| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0));
+        if keep > 0 && row.len() > keep {
+            row.select_nth_unstable_by(keep - 1, cmp);
+            row.truncate(keep);
+        }
+        row.sort_by(cmp);
+        row
+    };
+    let pair = |p: usize, q: usize| {
+        dissim(p, q)
+            .filter(|(a, x)| a.is_finite() && x.is_finite())
+            .map(|(a, x)| (q, a, x))
+    };
+    let n = active.len();
+    if candidates == 0 || candidates >= n {
+        return active
+            .par_iter()
+            .map(|&p| {
+                let row: Vec<(usize, f64, f64)> = active
+                    .iter()
+                    .filter(|&&q| q != p)
+                    .filter_map(|&q| pair(p, q))
+                    .collect();
+                finish(row)
+            })
+            .collect();
+    }
+    // Every pair (i < j) once: row i's pairs go to chunk (i mod 2T folded), so that the
+    // chunks have about the same number of pairs; each chunk keeps its own bounded sets.
+    let chunks = rayon::current_num_threads().max(1);
+    let per_chunk: Vec<Vec<Bounded>> = (0..chunks)
+        .into_par_iter()
+        .map(|t| {
+            let mut sets: Vec<Bounded> = (0..n).map(|_| Bounded::new(candidates)).collect();
+            for i in (0..n).filter(|i| {
+                let r = i % (2 * chunks);
+                r == t || r == 2 * chunks - 1 - t
+            }) {
+                let p = active[i];
+                for (j, &q) in active.iter().enumerate().skip(i + 1) {
+                    if let Some((_, a, x)) = pair(p, q) {
+                        sets[i].offer((q, a, x));
+                        sets[j].offer((p, a, x));
+                    }
+                }
+            }
+            sets
+        })
+        .collect();
+    let mut merged: Vec<Vec<(usize, f64, f64)>> = vec![Vec::new(); n];
+    for sets in per_chunk {
+        for (row, set) in merged.iter_mut().zip(sets) {
+            row.extend(set.items);
+        }
+    }
+    merged
+        .into_par_iter()
+        .map(|mut row| {
+            if row.len() > candidates {
                 row.select_nth_unstable_by(candidates - 1, by_proximity);
                 row.truncate(candidates);
             }
-            let mut row: Vec<(usize, f64)> = row.into_iter().map(|(q, _, x)| (q, x)).collect();
-            let cmp = |a: &(usize, f64), b: &(usize, f64)| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0));
-            if keep > 0 && row.len() > keep {
-                row.select_nth_unstable_by(keep - 1, cmp);
-                row.truncate(keep);
-            }
-            row.sort_by(cmp);
-            row
+            finish(row)
         })
         .collect()
+}
+
+/// The `cap` smallest `(q, proximity, x)` entries by `(proximity, q)` offered so far (a
+/// max-heap on that order).
+struct Bounded {
+    cap: usize,
+    items: Vec<(usize, f64, f64)>,
+}
+
+impl Bounded {
+    fn new(cap: usize) -> Self {
+        Self {
+            cap,
+            items: Vec::new(),
+        }
+    }
+
+    #[inline]
+    fn greater(a: &(usize, f64, f64), b: &(usize, f64, f64)) -> bool {
+        a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)).is_gt()
+    }
+
+    #[inline]
+    fn offer(&mut self, e: (usize, f64, f64)) {
+        if self.items.len() < self.cap {
+            self.items.push(e);
+            // sift up
+            let mut c = self.items.len() - 1;
+            while c > 0 {
+                let parent = (c - 1) / 2;
+                if Self::greater(&self.items[c], &self.items[parent]) {
+                    self.items.swap(c, parent);
+                    c = parent;
+                } else {
+                    break;
+                }
+            }
+        } else if Self::greater(&self.items[0], &e) {
+            self.items[0] = e;
+            // sift down
+            let len = self.items.len();
+            let mut c = 0;
+            loop {
+                let (l, r) = (2 * c + 1, 2 * c + 2);
+                let mut largest = c;
+                if l < len && Self::greater(&self.items[l], &self.items[largest]) {
+                    largest = l;
+                }
+                if r < len && Self::greater(&self.items[r], &self.items[largest]) {
+                    largest = r;
+                }
+                if largest == c {
+                    break;
+                }
+                self.items.swap(c, largest);
+                c = largest;
+            }
+        }
+    }
 }
 
 /// How a dissimilarity becomes a weight.
@@ -325,5 +430,46 @@ mod tests {
         sets.for_each_common(0, 0, |f| seen.push(f));
         assert_eq!(seen.len(), 66);
         assert_eq!(*seen.last().unwrap(), 129);
+    }
+
+    #[test]
+    fn pairwise_once_lists_equal_the_row_by_row_scan() {
+        // A symmetric dissimilarity with ties in the proximity.
+        let active: Vec<usize> = (0..57).map(|i| 2 * i + 1).collect();
+        let dissim = |p: usize, q: usize| {
+            if (p + q).is_multiple_of(13) {
+                return None;
+            }
+            let a = ((p as f64 - q as f64).abs() / 7.0).floor();
+            let x = ((p * q) % 17) as f64 * 0.25;
+            Some((a, x))
+        };
+        let scan = |candidates: usize, keep: usize| -> Vec<Vec<(usize, f64)>> {
+            active
+                .iter()
+                .map(|&p| {
+                    let mut row: Vec<(usize, f64, f64)> = active
+                        .iter()
+                        .filter(|&&q| q != p)
+                        .filter_map(|&q| dissim(p, q).map(|(a, x)| (q, a, x)))
+                        .collect();
+                    row.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                    row.truncate(candidates);
+                    let mut row: Vec<(usize, f64)> =
+                        row.into_iter().map(|(q, _, x)| (q, x)).collect();
+                    row.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                    row.truncate(keep);
+                    row
+                })
+                .collect()
+        };
+        for threads in [1, 2, 3] {
+            let got = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| nearest_local_lists(&active, 12, 5, dissim));
+            assert_eq!(got, scan(12, 5), "{threads} threads");
+        }
     }
 }

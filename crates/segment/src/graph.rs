@@ -58,6 +58,11 @@ impl Graph {
         (&self.cols[r.clone()], &self.weights[r])
     }
 
+    /// The compressed rows: `(row_ptr, cols, weights)`, row `i` at `row_ptr[i]..row_ptr[i + 1]`.
+    pub fn csr(&self) -> (&[usize], &[usize], &[f64]) {
+        (&self.row_ptr, &self.cols, &self.weights)
+    }
+
     /// The degree `d_i = Σ_j w_ij`.
     pub fn degree(&self, i: usize) -> f64 {
         self.row(i).1.iter().sum()

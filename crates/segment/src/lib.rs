@@ -16,11 +16,13 @@
 //!    [`Params::min_common_frames`] common frames get no affinity.
 //! 3. *Spectral clustering* on the normalized Laplacian `L = I − D^{-1/2} W D^{-1/2}`, per
 //!    connected component of the affinity graph: the k smallest eigenvectors (faer's dense
-//!    self-adjoint eigensolver for small components; for large ones Chebyshev-filtered
-//!    subspace iteration on the sparse operator, its Rayleigh-Ritz step solved by the same
-//!    faer eigensolver), rows normalized, k-means from linfa-clustering with a seed and
-//!    restarts ([`Method::Kmeans`]); or recursive 2-way normalized cuts
-//!    ([`Method::RecursiveNcut`]), the alternative the seed also tried.
+//!    self-adjoint eigensolver for small components; for large ones Lanczos with full
+//!    re-orthogonalization on the sparse `D^{-1/2} W D^{-1/2}` through a polynomial filter,
+//!    its Ritz vectors from the same faer eigensolver, Chebyshev-filtered subspace iteration
+//!    as the fallback), rows
+//!    normalized, k-means with greedy k-means++ starts and restarts ([`Method::Kmeans`]); or
+//!    recursive 2-way normalized cuts ([`Method::RecursiveNcut`]), the alternative the seed
+//!    also tried.
 //! 4. *Over-segmentation*: `k` defaults to 22 (the seed's NMC value; the pipeline sets 10 for
 //!    a fly-by); `k = "auto"` picks the eigengap.
 //!
@@ -39,6 +41,12 @@
 //! - Rigidity neighbours are the most rigid among a point's 60 nearest (mean 3D distance):
 //!   a short overlap far away, where little relative motion happens, would otherwise look as
 //!   rigid as the point's own body.
+//! - k-means is our own Lloyd with scikit-learn's greedy k-means++ starts, not
+//!   linfa-clustering's `KMeans`: on the default NMC scene linfa took about 100 ms for 10
+//!   restarts and reached a worse inertia (229.6 against 190.8 for scikit-learn's best of 10
+//!   on the same embedding); ours takes about 10 ms and follows scikit-learn step for step,
+//!   so that the peer benchmarks can run the same algorithm from the same starts
+//!   ([`kmeans_restarts`] exposes them).
 //! - LSA works on complete tracks; points with missing sightings stay unlabeled in LSA mode.
 //!   The tracks are centred per row and lifted by a constant row, so that the image offset
 //!   shared by all tracks is not a direction common to every body's subspace.
@@ -47,13 +55,16 @@
 //! graph, an [`AffinityGraph`]) followed by [`spectral_labels`] (its [`Component`]s with their
 //! shares of `k` and seeds from [`AffinityGraph::components`], each split by
 //! [`split_component`]); [`spectral_embedding`] gives the eigenpairs one split clusters and
-//! [`AffinityGraph::edges_within`] a component's affinity matrix. The peer benchmarks
-//! (`tools/peers`) hand that matrix to scikit-learn and time [`split_component`] on it.
+//! [`AffinityGraph::edges_within`] a component's affinity matrix, [`kmeans_restarts`] the
+//! k-means restarts of one split with their starts. The peer benchmarks (`tools/peers`) hand
+//! that matrix and those starts to scikit-learn and time [`split_component`] on it.
 //!
 //! **Determinism**: all randomness comes from [`Params::seed`] (ChaCha8 for the eigensolver
-//! start, Xoshiro256+ for linfa's k-means, salted per component); the affinity rows run on
-//! rayon and are collected in order; eigensolvers run sequentially. The labels are the same
-//! on any thread count.
+//! start and for every k-means restart, salted per component and restart); the affinity
+//! pairs run on rayon, each pair computed once and bit-identical from either side, and the
+//! neighbour sets are order-independent selections; eigensolvers run sequentially; k-means
+//! restarts run in parallel and the first of lowest inertia wins. The labels are the same on
+//! any thread count.
 //!
 //! ```
 //! use asfm_segment::{run, AffinityKind, Input, Params, SegmentCount};
@@ -72,6 +83,7 @@
 
 mod affinity;
 mod graph;
+mod kmeans;
 mod lsa;
 pub mod params;
 mod spectral;
@@ -82,8 +94,9 @@ use asfm_types::{Observations, Progress, RaySpace, RayStatus, Segmentation};
 use rayon::prelude::*;
 use spectral::Split;
 
-/// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 1;
+/// Bump when the output changes for the same input (2: filtered Lanczos and our own k-means
+/// replace the subspace iteration and linfa's k-means).
+pub const STAGE_VERSION: u32 = 2;
 
 /// The artifacts the segment stage reads.
 #[derive(Debug, Clone, Copy)]
@@ -343,6 +356,60 @@ pub fn spectral_embedding(
     params.validate()?;
     let sub = graph.induced(&component.points)?;
     spectral::smallest_eigen(&sub, nev, params.dense_eigen_max, component.seed)
+}
+
+/// One restart of the k-means step of [`split_component`] ([`Method::Kmeans`]), as
+/// [`kmeans_restarts`] gives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KmeansRun {
+    /// The rows (positions in the component) its greedy k-means++ seeding picked as the first
+    /// centres, in pick order.
+    pub starts: Vec<usize>,
+    /// Labels `0..k` of the component's rows after Lloyd's iterations.
+    pub labels: Vec<usize>,
+    /// Sum of squared distances of the row-normalized embedding rows to their centres.
+    pub inertia: f64,
+    /// Lloyd iterations (centre updates) until no label changed or
+    /// [`Params::kmeans_max_iterations`].
+    pub iterations: usize,
+}
+
+/// The k-means step of [`split_component`] on a component's embedding (the first `k` columns
+/// of [`spectral_embedding`]'s eigenvectors, before the row normalization, which this does):
+/// all [`Params::kmeans_restarts`] restarts in order, each seeded from `component.seed` and its
+/// position; [`split_component`] keeps the first one of lowest inertia. Empty when `k ≤ 1` or
+/// the embedding has fewer than two rows.
+pub fn kmeans_restarts(
+    embedding: faer::MatRef<'_, f64>,
+    k: usize,
+    component: &Component,
+    params: &Params,
+) -> Result<Vec<KmeansRun>, Error> {
+    params.validate()?;
+    if embedding.ncols() < k.min(embedding.nrows()) {
+        return Err(Error::InvalidInput {
+            what: format!(
+                "an embedding of {} columns cannot hold k = {k} clusters",
+                embedding.ncols()
+            ),
+        });
+    }
+    let runs = spectral::kmeans_embedding(
+        embedding.subcols(0, k.min(embedding.ncols())),
+        k,
+        params.kmeans_restarts,
+        params.kmeans_max_iterations,
+        component.seed,
+    )?;
+    Ok(runs
+        .into_iter()
+        .map(|r| KmeansRun {
+            starts: r.starts,
+            labels: r.labels,
+            inertia: r.inertia,
+            iterations: r.iterations,
+        })
+        .collect())
 }
 
 /// Steps 3-4 of [`run`]: every component of [`AffinityGraph::components`] split by

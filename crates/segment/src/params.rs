@@ -130,8 +130,8 @@ pub struct Params {
     /// Connected components of the affinity graph with fewer points are left unlabeled: no
     /// rigid motion can be fit to them. Default 3, range ≥ 1.
     pub min_segment_points: usize,
-    /// k-means restarts (k-means++ initialisations); the lowest inertia wins. Default 10,
-    /// range ≥ 1.
+    /// k-means restarts (greedy k-means++ initialisations, run in parallel); the lowest
+    /// inertia wins. Default 10, range ≥ 1.
     pub kmeans_restarts: usize,
     /// k-means iteration cap per restart. Default 100, range ≥ 1.
     pub kmeans_max_iterations: u64,
@@ -139,9 +139,10 @@ pub struct Params {
     /// this. Default 0.1, range (0, 2].
     pub ncut_max: f64,
     /// Components up to this many points use faer's dense self-adjoint eigensolver; larger
-    /// ones Chebyshev-filtered subspace iteration on the sparse operator. Default 400, range ≥ 1.
+    /// ones Lanczos on the sparse operator (Chebyshev-filtered subspace iteration if Lanczos
+    /// does not converge). Default 400, range ≥ 1.
     pub dense_eigen_max: usize,
-    /// Seed of k-means and of the partial eigensolver's start vector. Default 1.
+    /// Seed of the k-means restarts and of the partial eigensolver's start vector. Default 1.
     pub seed: u64,
 }
 

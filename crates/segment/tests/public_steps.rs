@@ -4,8 +4,8 @@
 mod common;
 
 use asfm_segment::{
-    Input, Params, SegmentCount, affinity_graph, spectral_embedding, spectral_labels,
-    split_component,
+    Input, Params, SegmentCount, affinity_graph, kmeans_restarts, spectral_embedding,
+    spectral_labels, split_component,
 };
 use asfm_types::NoProgress;
 
@@ -61,6 +61,22 @@ fn public_steps_rebuild_the_stage_labels() {
         assert_eq!((vectors.nrows(), vectors.ncols()), (c.points.len(), k));
         assert!(lambdas.windows(2).all(|w| w[0] <= w[1] + 1e-12));
         assert!(lambdas[0].abs() < 1e-8, "a connected component has λ₁ = 0");
+        // k-means restarts: split_component keeps the first of lowest inertia
+        let runs = kmeans_restarts(vectors.as_ref(), k, c, &params).unwrap();
+        if k > 1 {
+            assert_eq!(runs.len(), params.kmeans_restarts);
+            let best = runs
+                .iter()
+                .fold(&runs[0], |b, r| if r.inertia < b.inertia { r } else { b });
+            assert_eq!(best.labels, labels);
+            for r in &runs {
+                assert_eq!(r.starts.len(), k);
+                let distinct: std::collections::BTreeSet<usize> =
+                    r.starts.iter().copied().collect();
+                assert_eq!(distinct.len(), k, "k-means++ picks distinct rows");
+                assert!(r.inertia >= best.inertia && r.inertia.is_finite());
+            }
+        }
     }
     assert_eq!(total, 8);
 

@@ -96,15 +96,43 @@ fn median(mut xs: Vec<f64>) -> f64 {
     }
 }
 
-/// Runs `f` once to warm up, then `runs` times; the median wall time in seconds and the last
-/// result.
+/// Whether timings are CPU time (`PEERS_CLOCK=cpu`: the process's CPU time, the sum over its
+/// threads of `/proc/self/task/*/schedstat`, robust on a loaded shared machine when both sides
+/// run on one thread) rather than wall time (the default).
+fn cpu_clock() -> bool {
+    std::env::var("PEERS_CLOCK").is_ok_and(|v| v == "cpu")
+}
+
+/// The process's CPU time in seconds (all threads), from `/proc/self/task/*/schedstat`.
+fn process_cpu_s() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    let mut ns = 0u64;
+    for t in tasks.flatten() {
+        if let Ok(text) = std::fs::read_to_string(t.path().join("schedstat"))
+            && let Some(first) = text.split_whitespace().next()
+        {
+            ns += first.parse::<u64>().unwrap_or(0);
+        }
+    }
+    ns as f64 * 1e-9
+}
+
+/// Runs `f` once to warm up, then `runs` times; the median time in seconds (wall, or CPU with
+/// `PEERS_CLOCK=cpu`) and the last result.
 fn time_median<T>(runs: usize, mut f: impl FnMut() -> Result<T>) -> Result<(f64, T)> {
+    let cpu = cpu_clock();
     let mut last = f()?;
     let mut times = Vec::with_capacity(runs);
     for _ in 0..runs {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), process_cpu_s());
         last = f()?;
-        times.push(t.elapsed().as_secs_f64());
+        times.push(if cpu {
+            process_cpu_s() - c
+        } else {
+            t.elapsed().as_secs_f64()
+        });
     }
     Ok((median(times), last))
 }
@@ -266,6 +294,55 @@ fn spectral_problem(
     })
 }
 
+/// asfm's embedding and k-means restarts of one component split, exported for the peer that
+/// runs the same algorithm from the same k-means++ starts: the embedding (n × k, before the
+/// row normalization), the start rows of every restart (R × k), every restart's inertia, and
+/// the kept labels (checked against `split_component`'s).
+fn export_split(
+    dir: &Path,
+    tag: &str,
+    graph: &asfm_segment::AffinityGraph,
+    comp: &asfm_segment::Component,
+    k: usize,
+    params: &asfm_segment::Params,
+    split_labels: &[usize],
+) -> Result<Value> {
+    let (lambdas, emb) =
+        asfm_segment::spectral_embedding(graph, comp, k, params).map_err(|e| anyhow!("{e}"))?;
+    let runs =
+        asfm_segment::kmeans_restarts(emb.as_ref(), k, comp, params).map_err(|e| anyhow!("{e}"))?;
+    let best = runs
+        .iter()
+        .enumerate()
+        .fold(None::<(usize, f64)>, |acc, (i, r)| match acc {
+            Some((_, b)) if b <= r.inertia => acc,
+            _ => Some((i, r.inertia)),
+        })
+        .ok_or_else(|| anyhow!("no k-means restart"))?;
+    let kept = &runs[best.0];
+    if adjusted_rand_index(&kept.labels, split_labels) < 1.0 - 1e-12 {
+        bail!("kmeans_restarts' best run is not split_component's labelling");
+    }
+    let n = emb.nrows();
+    let e = Array2::from_shape_fn((n, k), |(i, j)| emb[(i, j)]);
+    npy(dir, &format!("spectral_embedding_asfm{tag}.npy"), &e)?;
+    let starts = Array2::from_shape_fn((runs.len(), k), |(r, c)| runs[r].starts[c] as i64);
+    npy(dir, &format!("spectral_kmeans_starts{tag}.npy"), &starts)?;
+    let inertia = Array1::from(runs.iter().map(|r| r.inertia).collect::<Vec<_>>());
+    npy(
+        dir,
+        &format!("spectral_kmeans_inertia_asfm{tag}.npy"),
+        &inertia,
+    )?;
+    Ok(json!({
+        "lambdas": lambdas,
+        "best_restart": best.0,
+        "best_inertia": best.1,
+        "restarts": runs.len(),
+        "lloyd_iterations": runs.iter().map(|r| r.iterations).collect::<Vec<_>>(),
+    }))
+}
+
 fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
     let params = asfm_segment::Params::default();
     let sp = spectral_problem(&scene.sim.observations, &scene.rayspace, &params)?;
@@ -277,9 +354,12 @@ fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
     let (t, labels) = time_median(runs, || {
         asfm_segment::split_component(graph, comp, &params).map_err(|e| anyhow!("{e}"))
     })?;
-    // where the time goes: the eigensolver alone
-    let (t_eigen, _) = time_median(runs, || {
+    // where the time goes: the eigensolver alone, then k-means on its embedding
+    let (t_eigen, (_, emb)) = time_median(runs, || {
         asfm_segment::spectral_embedding(graph, comp, k, &params).map_err(|e| anyhow!("{e}"))
+    })?;
+    let (t_kmeans, _) = time_median(runs, || {
+        asfm_segment::kmeans_restarts(emb.as_ref(), k, comp, &params).map_err(|e| anyhow!("{e}"))
     })?;
     // the well-posed variant: k = the number of true parts among these points
     let truth_parts: std::collections::BTreeSet<usize> = nodes
@@ -311,16 +391,31 @@ fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
     npy(dir, "spectral_labels_asfm.npy", &as_i64(&labels))?;
     npy(dir, "spectral_labels_truth.npy", &as_i64(&truth))?;
     npy(dir, "spectral_labels_asfm_ktrue.npy", &as_i64(&labels_true))?;
+    let split = export_split(dir, "", graph, comp, k, &params, &labels)?;
+    let split_true = export_split(
+        dir,
+        "_ktrue",
+        graph,
+        &comp_true,
+        k_true,
+        &params,
+        &labels_true,
+    )?;
     Ok(json!({
         "k_true": k_true,
         "asfm_ktrue_s": t_true,
         "eigen_s": t_eigen,
+        "kmeans_s": t_kmeans,
+        "kmeans_restarts": params.kmeans_restarts,
+        "kmeans_max_iterations": params.kmeans_max_iterations,
+        "split": split,
+        "split_ktrue": split_true,
         "ari_asfm_ktrue_vs_truth": adjusted_rand_index(&labels_true, &truth),
         "size": format!("{} nodes, {} edges, k = {k}", nodes.len(), edges.len() / 2),
         "nodes": nodes.len(),
         "k": k,
         "asfm_s": t,
-        "what": "embedding (normalized Laplacian, k smallest) + k-means, segment defaults",
+        "what": "embedding (normalized Laplacian, k smallest, Lanczos) + NJW rows + k-means, segment defaults",
         "ari_component_vs_stage": ari_stage,
         "ari_asfm_vs_truth": adjusted_rand_index(&labels, &truth),
         "component": sp.index,
@@ -573,6 +668,7 @@ fn main() -> Result<()> {
         "rayon_threads": threads,
         "faer_parallelism": format!("{:?}", faer::get_global_parallelism()),
         "runs": opts.runs,
+        "clock": if cpu_clock() { "cpu" } else { "wall" },
         "scene": format!("{} frames, {} points", sc.sim.observations.frames(), sc.sim.observations.points()),
         "tasks": tasks,
     });
