@@ -430,15 +430,23 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-/// The fewest points a component keeps: the reassignment never empties a rigid body.
+/// The fewest points a component keeps when single points move out of it.
 const MIN_COMPONENT_POINTS: usize = 4;
+
+/// A component is dissolved when other components explain at least this share of its points.
+const DISSOLVE_EXPLAINED_SHARE: f64 = 0.9;
+
+/// ... each at the noise level and within this factor of its own component's score. Why the
+/// second condition: on the fly-by the fixed main body explains the slowly turning arm base's
+/// points at about 1.6 × their own score, which is still near the noise level.
+const DISSOLVE_OWN_RATIO: f64 = 1.25;
 
 /// Moves poorly explained points to the component whose motion explains them clearly better
 /// ([`crate::reassign`]) and refits the changed components with the full parameters, for up
 /// to `reassign_rounds` rounds. Returns the moves and which components were refitted. A round
 /// whose refits do not all succeed is undone and ends the reassignment.
 fn reassign_points(
-    comps: &mut [Component],
+    comps: &mut Vec<Component>,
     params: &Params,
     fitter: &dyn Fitter,
     progress: &dyn Progress,
@@ -463,13 +471,43 @@ fn reassign_points(
                     .filter(|s| s.sightings >= params.reassign_min_sightings)
             })
             .collect();
-        let mut scales: Vec<Vec<f64>> = vec![Vec::new(); comps.len()];
-        for (&(ci, _), score) in candidates.iter().zip(&own) {
-            if let Some(s) = score {
-                scales[ci].push(s.rms_px);
+        // The noise level: the median residual scale over every component's own points. A
+        // component's own median would hide a segment that mixes two parts evenly.
+        let mut scales: Vec<f64> = own.iter().flatten().map(|s| s.rms_px).collect();
+        let noise_px = median(&mut scales);
+        let medians = vec![noise_px; comps.len()];
+        // A moving component other components explain almost entirely (at the noise level,
+        // and about as well as its own) is dissolved into them first: the smallest such one
+        // per round, so two halves of one part do not swap their points.
+        let dissolved =
+            redundant_component(comps, &candidates, &own, noise_px, params, fitter, round);
+        if let Some((ci, dissolve_moves)) = dissolved {
+            progress.finish();
+            let moves = dissolve_moves;
+            let mut new_points: Vec<Vec<PointIdx>> =
+                comps.iter().map(|c| c.points.clone()).collect();
+            for m in &moves {
+                new_points[m.to].push(m.point);
             }
+            new_points[ci].clear();
+            let changed: Vec<usize> = (0..comps.len())
+                .filter(|&i| i != ci && moves.iter().any(|m| m.to == i))
+                .collect();
+            let Some(refits) = refit_changed(comps, &changed, &mut new_points, fitter, progress)
+            else {
+                break;
+            };
+            for (&i, body) in changed.iter().zip(refits) {
+                comps[i].points = std::mem::take(&mut new_points[i]);
+                comps[i].cost = own_cost(fitter, params, &body, &comps[i].points);
+                comps[i].body = body;
+                refitted[i] = true;
+            }
+            comps.remove(ci);
+            refitted.remove(ci);
+            moves_done.extend(moves);
+            continue;
         }
-        let medians: Vec<f64> = scales.iter_mut().map(|v| median(v)).collect();
         let proposals: Vec<Option<asfm_types::Reassignment>> = candidates
             .par_iter()
             .zip(&own)
@@ -526,35 +564,10 @@ fn reassign_points(
                     || moves.iter().any(|m| m.from == i || m.to == i)
             })
             .collect();
-        for pts in &mut new_points {
-            pts.sort_unstable();
-        }
-        progress.start("merge: refit after reassignment", changed.len() as u64);
-        let refits: Vec<Option<RigidBody>> = changed
-            .par_iter()
-            .map(|&i| {
-                let c = &comps[i];
-                let start = [&c.body];
-                let out = fitter
-                    .fit_from(
-                        i,
-                        &new_points[i],
-                        c.fixed,
-                        &start,
-                        Effort::Final,
-                        &asfm_types::NoProgress,
-                    )
-                    .ok();
-                progress.advance(1);
-                out
-            })
-            .collect();
-        progress.finish();
-        if refits.iter().any(Option::is_none) {
+        let Some(refits) = refit_changed(comps, &changed, &mut new_points, fitter, progress) else {
             break;
-        }
+        };
         for (&i, body) in changed.iter().zip(refits) {
-            let Some(body) = body else { continue };
             comps[i].points = std::mem::take(&mut new_points[i]);
             comps[i].cost = own_cost(fitter, params, &body, &comps[i].points);
             comps[i].body = body;
@@ -563,4 +576,100 @@ fn reassign_points(
         moves_done.extend(moves);
     }
     (moves_done, refitted)
+}
+
+/// Refits the `changed` components on their `new_points` (sorted here) with the full
+/// parameters from their current motion; `None` when any refit fails.
+fn refit_changed(
+    comps: &[Component],
+    changed: &[usize],
+    new_points: &mut [Vec<PointIdx>],
+    fitter: &dyn Fitter,
+    progress: &dyn Progress,
+) -> Option<Vec<RigidBody>> {
+    for pts in new_points.iter_mut() {
+        pts.sort_unstable();
+    }
+    progress.start("merge: refit after reassignment", changed.len() as u64);
+    let refits: Vec<Option<RigidBody>> = changed
+        .par_iter()
+        .map(|&i| {
+            let c = &comps[i];
+            let start = [&c.body];
+            let out = fitter
+                .fit_from(
+                    i,
+                    &new_points[i],
+                    c.fixed,
+                    &start,
+                    Effort::Final,
+                    &asfm_types::NoProgress,
+                )
+                .ok();
+            progress.advance(1);
+            out
+        })
+        .collect();
+    progress.finish();
+    refits.into_iter().collect()
+}
+
+/// The smallest moving component for which other components explain at least
+/// [`DISSOLVE_EXPLAINED_SHARE`] of its points at the noise level (`outlier_factor` ×
+/// `noise_px`) and within [`DISSOLVE_OWN_RATIO`] of its own score, with the moves that dissolve it (every point
+/// to its best other component; a point no other component covers is left unlabeled);
+/// `None` when there is none.
+fn redundant_component(
+    comps: &[Component],
+    candidates: &[(usize, PointIdx)],
+    own: &[Option<crate::reassign::PointScore>],
+    noise_px: f64,
+    params: &Params,
+    fitter: &dyn Fitter,
+    round: usize,
+) -> Option<(usize, Vec<asfm_types::Reassignment>)> {
+    let mut order: Vec<usize> = (0..comps.len())
+        .filter(|&i| !comps[i].fixed && comps.len() > 1)
+        .collect();
+    order.sort_by_key(|&i| (comps[i].points.len(), i));
+    for ci in order {
+        let members: Vec<(PointIdx, Option<crate::reassign::PointScore>)> = candidates
+            .iter()
+            .zip(own)
+            .filter(|((c, _), _)| *c == ci)
+            .map(|((_, p), s)| (*p, *s))
+            .collect();
+        let options: Vec<Option<(asfm_types::Reassignment, bool)>> = members
+            .par_iter()
+            .map(|&(p, own_score)| {
+                let (to, best) = (0..comps.len())
+                    .filter(|&cj| cj != ci)
+                    .filter_map(|cj| fitter.score_point(&comps[cj].body, p).map(|s| (cj, s)))
+                    .filter(|(_, s)| s.coverage >= params.reassign_min_coverage)
+                    .min_by(|x, y| x.1.rms_px.total_cmp(&y.1.rms_px).then(x.0.cmp(&y.0)))?;
+                let own_rms = own_score.map_or(f64::INFINITY, |s| s.rms_px);
+                let explained = best.rms_px <= params.reassign_outlier_factor * noise_px
+                    && best.rms_px <= DISSOLVE_OWN_RATIO * own_rms;
+                Some((
+                    asfm_types::Reassignment {
+                        round: round as u32,
+                        point: p,
+                        from: ci,
+                        to,
+                        rms_from_px: own_rms,
+                        rms_to_px: best.rms_px,
+                    },
+                    explained,
+                ))
+            })
+            .collect();
+        let explained = options.iter().flatten().filter(|(_, ok)| *ok).count();
+        if !members.is_empty()
+            && explained as f64 >= DISSOLVE_EXPLAINED_SHARE * members.len() as f64
+        {
+            // The few points no other component takes are left unlabeled.
+            return Some((ci, options.into_iter().flatten().map(|(m, _)| m).collect()));
+        }
+    }
+    None
 }

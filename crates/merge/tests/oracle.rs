@@ -365,3 +365,72 @@ fn points_of_another_part_inside_a_segment_move_back_to_their_part() {
             .all(|&p| kept.segmentation.labels[p] != Some(panel_component))
     );
 }
+
+#[test]
+fn a_component_no_point_needs_is_dissolved_into_its_part() {
+    let (obs, truth) = scene(&asfm_sim::Params {
+        frames: 50,
+        points: 1200,
+        ..asfm_sim::Params::default()
+    });
+    let mut seg = oversegment(&obs, &truth, 1);
+    // A patch of ten panel_1 points as a segment of its own, and no merge trials at all (the
+    // touching gate closed): only the reassignment can put the patch back.
+    let panel = truth
+        .parts
+        .iter()
+        .position(|p| p.name == "panel_1")
+        .unwrap();
+    let patch: Vec<usize> = (0..obs.points())
+        .filter(|&p| truth.point_part[p] == panel && seg.labels[p].is_some())
+        .filter(|&p| obs.tracks.track_len(p) >= 10)
+        .step_by(5)
+        .take(10)
+        .collect();
+    assert_eq!(patch.len(), 10);
+    for &p in &patch {
+        seg.labels[p] = Some(seg.segments);
+    }
+    seg.segments += 1;
+    let rigid = oracle_bodies(&obs, &truth, &seg);
+    let fitter = TruthFitter {
+        obs: &obs,
+        truth: &truth,
+        floor: 1e-4,
+    };
+    let rs = empty_rayspace();
+    let input = asfm_merge::Input {
+        observations: &obs,
+        rayspace: &rs,
+        segmentation: &seg,
+        rigid: &rigid,
+    };
+    let params = Params {
+        max_gap_spacings: 1e-9,
+        ..Params::default()
+    };
+    let merged = run_with_fitter(&input, &params, &fitter, &NoProgress).unwrap();
+    merged.validate().unwrap();
+    assert!(merged.log.is_empty(), "no pair should have been tried");
+    assert_eq!(merged.segmentation.segments, truth.parts.len());
+    let panel_component = merged.segmentation.labels[(0..obs.points())
+        .find(|&p| truth.point_part[p] == panel && !patch.contains(&p) && seg.labels[p].is_some())
+        .unwrap()];
+    for &p in &patch {
+        assert_eq!(merged.segmentation.labels[p], panel_component, "point {p}");
+    }
+    assert_eq!(
+        merged.reassigned.len(),
+        patch.len(),
+        "{:?}",
+        merged.reassigned
+    );
+    assert_eq!(misclassification(&merged.segmentation, &truth), 0.0);
+
+    let off = Params {
+        reassign_rounds: 0,
+        ..params
+    };
+    let kept = run_with_fitter(&input, &off, &fitter, &NoProgress).unwrap();
+    assert_eq!(kept.segmentation.segments, truth.parts.len() + 1);
+}

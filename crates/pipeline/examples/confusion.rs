@@ -161,7 +161,8 @@ fn main() -> anyhow::Result<()> {
             println!("foreign points: reprojection RMS (px) under every component");
             for (c, b) in bodies.iter().enumerate() {
                 for &p in &b.points {
-                    if truth.point_part[p] == majority[c] {
+                    if truth.point_part[p] == majority[c] && !std::env::args().any(|a| a == "--all")
+                    {
                         continue;
                     }
                     let scores: Vec<String> = bodies

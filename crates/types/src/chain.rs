@@ -59,14 +59,16 @@ pub struct Merged {
 }
 
 /// One point moved by the reassignment after merging: it reprojected poorly under its own
-/// component's motion and clearly better under another's.
+/// component's motion and clearly better under another's, or its component was dissolved
+/// because another component explains each of its points. Component indices are those of the
+/// round's component list (a dissolved component is removed after its round).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Reassignment {
     /// Reassignment round (0-based).
     pub round: u32,
     /// The track (trajectory-matrix column).
     pub point: usize,
-    /// The component it left (index in the merged segmentation).
+    /// The component it left.
     pub from: usize,
     /// The component it joined.
     pub to: usize,
