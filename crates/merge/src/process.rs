@@ -493,15 +493,16 @@ fn reassign_points(
             let changed: Vec<usize> = (0..comps.len())
                 .filter(|&i| i != ci && moves.iter().any(|m| m.to == i))
                 .collect();
-            let Some(refits) = refit_changed(comps, &changed, &mut new_points, fitter, progress)
-            else {
+            if !refit_changed(
+                comps,
+                &mut refitted,
+                &changed,
+                new_points,
+                params,
+                fitter,
+                progress,
+            ) {
                 break;
-            };
-            for (&i, body) in changed.iter().zip(refits) {
-                comps[i].points = std::mem::take(&mut new_points[i]);
-                comps[i].cost = own_cost(fitter, params, &body, &comps[i].points);
-                comps[i].body = body;
-                refitted[i] = true;
             }
             comps.remove(ci);
             refitted.remove(ci);
@@ -564,14 +565,16 @@ fn reassign_points(
                     || moves.iter().any(|m| m.from == i || m.to == i)
             })
             .collect();
-        let Some(refits) = refit_changed(comps, &changed, &mut new_points, fitter, progress) else {
+        if !refit_changed(
+            comps,
+            &mut refitted,
+            &changed,
+            new_points,
+            params,
+            fitter,
+            progress,
+        ) {
             break;
-        };
-        for (&i, body) in changed.iter().zip(refits) {
-            comps[i].points = std::mem::take(&mut new_points[i]);
-            comps[i].cost = own_cost(fitter, params, &body, &comps[i].points);
-            comps[i].body = body;
-            refitted[i] = true;
         }
         moves_done.extend(moves);
     }
@@ -579,14 +582,17 @@ fn reassign_points(
 }
 
 /// Refits the `changed` components on their `new_points` (sorted here) with the full
-/// parameters from their current motion; `None` when any refit fails.
+/// parameters from their current motion and installs the results; when any refit fails
+/// nothing changes and it returns false.
 fn refit_changed(
-    comps: &[Component],
+    comps: &mut [Component],
+    refitted: &mut [bool],
     changed: &[usize],
-    new_points: &mut [Vec<PointIdx>],
+    mut new_points: Vec<Vec<PointIdx>>,
+    params: &Params,
     fitter: &dyn Fitter,
     progress: &dyn Progress,
-) -> Option<Vec<RigidBody>> {
+) -> bool {
     for pts in new_points.iter_mut() {
         pts.sort_unstable();
     }
@@ -611,7 +617,16 @@ fn refit_changed(
         })
         .collect();
     progress.finish();
-    refits.into_iter().collect()
+    let Some(refits) = refits.into_iter().collect::<Option<Vec<RigidBody>>>() else {
+        return false;
+    };
+    for (&i, body) in changed.iter().zip(refits) {
+        comps[i].points = std::mem::take(&mut new_points[i]);
+        comps[i].cost = own_cost(fitter, params, &body, &comps[i].points);
+        comps[i].body = body;
+        refitted[i] = true;
+    }
+    true
 }
 
 /// The smallest moving component for which other components explain at least

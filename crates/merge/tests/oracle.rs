@@ -286,47 +286,72 @@ fn the_per_side_test_also_merges_the_pieces_back_to_the_six_parts() {
     assert!(diffs.is_empty(), "tree differs: {diffs:?}");
 }
 
-#[test]
-fn points_of_another_part_inside_a_segment_move_back_to_their_part() {
+/// A 50-frame, 1 200-point NMC scene, panel_1's part index, and `count` of its points seen
+/// in at least 10 frames, every `step`-th one.
+fn scene_with_panel_points(
+    step: usize,
+    count: usize,
+) -> (
+    asfm_types::Observations,
+    asfm_types::GroundTruth,
+    usize,
+    Vec<usize>,
+) {
     let (obs, truth) = scene(&asfm_sim::Params {
         frames: 50,
         points: 1200,
         ..asfm_sim::Params::default()
     });
-    let mut seg = oversegment(&obs, &truth, 2);
-    // Twelve panel_1 points labeled as the main body's first piece: a mixed segment.
     let panel = truth
         .parts
         .iter()
         .position(|p| p.name == "panel_1")
         .unwrap();
-    let main_piece = seg.main_body.unwrap();
-    let foreign: Vec<usize> = (0..obs.points())
-        .filter(|&p| truth.point_part[p] == panel && seg.labels[p].is_some())
-        .filter(|&p| obs.tracks.track_len(p) >= 10)
-        .step_by(7)
-        .take(12)
+    let chosen: Vec<usize> = (0..obs.points())
+        .filter(|&p| truth.point_part[p] == panel && obs.tracks.track_len(p) >= 10)
+        .step_by(step)
+        .take(count)
         .collect();
-    assert_eq!(foreign.len(), 12);
-    for &p in &foreign {
-        seg.labels[p] = Some(main_piece);
-    }
-    let before = misclassification(&seg, &truth);
-    let rigid = oracle_bodies(&obs, &truth, &seg);
+    assert_eq!(chosen.len(), count);
+    (obs, truth, panel, chosen)
+}
+
+/// Merge over oracle bodies of `seg` with the truth fitter.
+fn merge_segmentation(
+    obs: &asfm_types::Observations,
+    truth: &asfm_types::GroundTruth,
+    seg: &asfm_types::Segmentation,
+    params: &Params,
+) -> Merged {
+    let rigid = oracle_bodies(obs, truth, seg);
     let fitter = TruthFitter {
-        obs: &obs,
-        truth: &truth,
+        obs,
+        truth,
         floor: 1e-4,
     };
     let rs = empty_rayspace();
     let input = asfm_merge::Input {
-        observations: &obs,
+        observations: obs,
         rayspace: &rs,
-        segmentation: &seg,
+        segmentation: seg,
         rigid: &rigid,
     };
-    let merged = run_with_fitter(&input, &Params::default(), &fitter, &NoProgress).unwrap();
+    let merged = run_with_fitter(&input, params, &fitter, &NoProgress).unwrap();
     merged.validate().unwrap();
+    merged
+}
+
+#[test]
+fn points_of_another_part_inside_a_segment_move_back_to_their_part() {
+    let (obs, truth, panel, foreign) = scene_with_panel_points(7, 12);
+    // Twelve panel_1 points labeled as the main body's first piece: a mixed segment.
+    let mut seg = oversegment(&obs, &truth, 2);
+    let main_piece = seg.main_body.unwrap();
+    for &p in &foreign {
+        seg.labels[p] = Some(main_piece);
+    }
+    let before = misclassification(&seg, &truth);
+    let merged = merge_segmentation(&obs, &truth, &seg, &Params::default());
     let labels = &merged.segmentation.labels;
     let panel_component = majority_parts(&merged.segmentation, &truth)
         .iter()
@@ -357,7 +382,7 @@ fn points_of_another_part_inside_a_segment_move_back_to_their_part() {
         reassign_rounds: 0,
         ..Params::default()
     };
-    let kept = run_with_fitter(&input, &off, &fitter, &NoProgress).unwrap();
+    let kept = merge_segmentation(&obs, &truth, &seg, &off);
     assert!(kept.reassigned.is_empty());
     assert!(
         foreign
@@ -368,49 +393,19 @@ fn points_of_another_part_inside_a_segment_move_back_to_their_part() {
 
 #[test]
 fn a_component_no_point_needs_is_dissolved_into_its_part() {
-    let (obs, truth) = scene(&asfm_sim::Params {
-        frames: 50,
-        points: 1200,
-        ..asfm_sim::Params::default()
-    });
-    let mut seg = oversegment(&obs, &truth, 1);
+    let (obs, truth, panel, patch) = scene_with_panel_points(5, 10);
     // A patch of ten panel_1 points as a segment of its own, and no merge trials at all (the
     // touching gate closed): only the reassignment can put the patch back.
-    let panel = truth
-        .parts
-        .iter()
-        .position(|p| p.name == "panel_1")
-        .unwrap();
-    let patch: Vec<usize> = (0..obs.points())
-        .filter(|&p| truth.point_part[p] == panel && seg.labels[p].is_some())
-        .filter(|&p| obs.tracks.track_len(p) >= 10)
-        .step_by(5)
-        .take(10)
-        .collect();
-    assert_eq!(patch.len(), 10);
+    let mut seg = oversegment(&obs, &truth, 1);
     for &p in &patch {
         seg.labels[p] = Some(seg.segments);
     }
     seg.segments += 1;
-    let rigid = oracle_bodies(&obs, &truth, &seg);
-    let fitter = TruthFitter {
-        obs: &obs,
-        truth: &truth,
-        floor: 1e-4,
-    };
-    let rs = empty_rayspace();
-    let input = asfm_merge::Input {
-        observations: &obs,
-        rayspace: &rs,
-        segmentation: &seg,
-        rigid: &rigid,
-    };
     let params = Params {
         max_gap_spacings: 1e-9,
         ..Params::default()
     };
-    let merged = run_with_fitter(&input, &params, &fitter, &NoProgress).unwrap();
-    merged.validate().unwrap();
+    let merged = merge_segmentation(&obs, &truth, &seg, &params);
     assert!(merged.log.is_empty(), "no pair should have been tried");
     assert_eq!(merged.segmentation.segments, truth.parts.len());
     let panel_component = merged.segmentation.labels[(0..obs.points())
@@ -431,6 +426,6 @@ fn a_component_no_point_needs_is_dissolved_into_its_part() {
         reassign_rounds: 0,
         ..params
     };
-    let kept = run_with_fitter(&input, &off, &fitter, &NoProgress).unwrap();
+    let kept = merge_segmentation(&obs, &truth, &seg, &off);
     assert_eq!(kept.segmentation.segments, truth.parts.len() + 1);
 }
