@@ -121,7 +121,7 @@ pub use solver::LinearSolver;
 use solver::{CostTrace, LevenbergMarquardt};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// The artifacts the rigid stage reads.
 #[derive(Debug, Clone, Copy)]
@@ -834,6 +834,7 @@ pub fn prepare_body(
         .collect();
     let good = point_active.iter().filter(|a| **a).count();
     let sighting_active = vec![true; data.sightings.len()];
+    let mut warm_started = false;
     let (mut param, init_seed) = if fixed_in_world {
         if good == 0 {
             return Err(Error::Degenerate {
@@ -888,6 +889,7 @@ pub fn prepare_body(
                 for (a, t) in point_active.iter_mut().zip(triangulated) {
                     *a &= t;
                 }
+                warm_started = true;
                 (param, 0)
             }
             _ => init::initialize_moving(
@@ -926,7 +928,10 @@ pub fn prepare_body(
         });
     }
     recenter(&pb, &mut param);
-    if params.reject_outliers {
+    // Not on a warm start: a union started at one side's motion misfits the other side until
+    // the first iterations, and rejecting those sightings there made the merge's guard
+    // (share of a side's sightings the union rejects) turn down true unions.
+    if params.reject_outliers && !warm_started {
         reject_at_start(&mut pb, &param, params);
     }
     if params.adapt_smoothness && !fixed_in_world {
