@@ -3,9 +3,9 @@
 //! and with self-occlusion how many points each part shows per frame:
 //! `cargo run -p asfm-factor --example hand_parts -- [seed] [occlusion 0/1] [noise_px]
 //! [points_per_part]`.
-use asfm_factor::hierarchy::{ArticulatedPart, JointModel, hierarchical_factorization};
+use asfm_factor::hierarchy::hierarchical_factorization;
 use asfm_factor::{HierarchyParams, MetricFrom, Refine, RefineParams};
-use asfm_sim::hand::{HandParams, JointDof, simulate};
+use asfm_sim::hand::{HandParams, simulate};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
@@ -21,29 +21,7 @@ fn main() {
     .expect("hand parameters");
     let t = &sim.truth;
     let tracks = &sim.observations.tracks;
-    let parts: Vec<ArticulatedPart> = t
-        .parts
-        .iter()
-        .enumerate()
-        .map(|(k, hp)| {
-            let columns: Vec<usize> = (0..t.point_part.len())
-                .filter(|&p| t.point_part[p] == k)
-                .collect();
-            ArticulatedPart {
-                name: hp.name.clone(),
-                parent: hp.parent,
-                model_points: columns.iter().map(|&p| t.points_in_part[p]).collect(),
-                columns,
-                joint_in_parent: hp.joint_in_parent,
-                base: hp.base.to_rotation_matrix().into_inner(),
-                joint: match hp.dof {
-                    JointDof::Root => JointModel::Root,
-                    JointDof::One => JointModel::Hinge,
-                    JointDof::Two => JointModel::TwoAxis,
-                },
-            }
-        })
-        .collect();
+    let parts = asfm_factor::hand::articulated_parts(t);
     if occlusion {
         for p in &parts {
             let per_frame: Vec<usize> = (0..tracks.frames())

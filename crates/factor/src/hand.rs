@@ -74,6 +74,34 @@ impl HandReport {
     }
 }
 
+/// The kinematic model of a simulated hand as [`hierarchical_factorization`] takes it: per
+/// part its point columns, calibrated model points, joint location, base rotation and DOF.
+pub fn articulated_parts(truth: &asfm_sim::hand::HandTruth) -> Vec<ArticulatedPart> {
+    truth
+        .parts
+        .iter()
+        .enumerate()
+        .map(|(k, hp)| {
+            let columns: Vec<usize> = (0..truth.point_part.len())
+                .filter(|&p| truth.point_part[p] == k)
+                .collect();
+            ArticulatedPart {
+                name: hp.name.clone(),
+                parent: hp.parent,
+                model_points: columns.iter().map(|&p| truth.points_in_part[p]).collect(),
+                columns,
+                joint_in_parent: hp.joint_in_parent,
+                base: hp.base.to_rotation_matrix().into_inner(),
+                joint: match hp.dof {
+                    JointDof::Root => JointModel::Root,
+                    JointDof::One => JointModel::Hinge,
+                    JointDof::Two => JointModel::TwoAxis,
+                },
+            }
+        })
+        .collect()
+}
+
 /// Runs seed 000's experiment: simulate the hand (`frames` frames, pixel noise `noise_px`,
 /// `seed`), recover it with the hierarchical factorization, and compare every joint angle.
 pub fn hand_experiment(
@@ -115,29 +143,7 @@ pub fn hand_experiment_params(
         problem: e.to_string(),
     })?;
     let truth = &sim.truth;
-    let parts: Vec<ArticulatedPart> = truth
-        .parts
-        .iter()
-        .enumerate()
-        .map(|(k, hp)| {
-            let columns: Vec<usize> = (0..truth.point_part.len())
-                .filter(|&p| truth.point_part[p] == k)
-                .collect();
-            ArticulatedPart {
-                name: hp.name.clone(),
-                parent: hp.parent,
-                model_points: columns.iter().map(|&p| truth.points_in_part[p]).collect(),
-                columns,
-                joint_in_parent: hp.joint_in_parent,
-                base: hp.base.to_rotation_matrix().into_inner(),
-                joint: match hp.dof {
-                    JointDof::Root => JointModel::Root,
-                    JointDof::One => JointModel::Hinge,
-                    JointDof::Two => JointModel::TwoAxis,
-                },
-            }
-        })
-        .collect();
+    let parts = articulated_parts(truth);
     let motions = hierarchical_factorization(&sim.observations.tracks, &parts, hp)?;
     let recovered = tree_joint_angles(&parts, &motions, project_dof);
     let mut angles = Vec::new();

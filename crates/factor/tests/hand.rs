@@ -5,12 +5,12 @@
 //! be exact to rounding.
 
 use asfm_factor::hand::hand_experiment_params;
-use asfm_factor::hierarchy::{ArticulatedPart, JointModel, hierarchical_factorization};
+use asfm_factor::hierarchy::{ArticulatedPart, hierarchical_factorization};
 use asfm_factor::{
     Error, HierarchyParams, LowRankParams, MetricFrom, Refine, RefineParams, hand_experiment,
     hand_experiment_with,
 };
-use asfm_sim::hand::{HandParams, JointDof, simulate};
+use asfm_sim::hand::{HandParams, simulate};
 
 const INDEX: [&str; 4] = ["mcp_abduction", "mcp_flexion", "pip_flexion", "dip_flexion"];
 
@@ -181,29 +181,7 @@ fn self_occlusion_with_enough_points_per_part_stays_within_one_degree() {
 fn hand_parts(params: &HandParams) -> (asfm_sim::hand::HandOutput, Vec<ArticulatedPart>) {
     let sim = simulate(params).unwrap();
     let t = &sim.truth;
-    let parts = t
-        .parts
-        .iter()
-        .enumerate()
-        .map(|(k, hp)| {
-            let columns: Vec<usize> = (0..t.point_part.len())
-                .filter(|&p| t.point_part[p] == k)
-                .collect();
-            ArticulatedPart {
-                name: hp.name.clone(),
-                parent: hp.parent,
-                model_points: columns.iter().map(|&p| t.points_in_part[p]).collect(),
-                columns,
-                joint_in_parent: hp.joint_in_parent,
-                base: hp.base.to_rotation_matrix().into_inner(),
-                joint: match hp.dof {
-                    JointDof::Root => JointModel::Root,
-                    JointDof::One => JointModel::Hinge,
-                    JointDof::Two => JointModel::TwoAxis,
-                },
-            }
-        })
-        .collect();
+    let parts = asfm_factor::hand::articulated_parts(t);
     (sim, parts)
 }
 
