@@ -304,6 +304,37 @@ impl<'a> Model<'a> {
         sums.iter().fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
     }
 
+    /// Sum of squared reprojection residuals of part k's points (with ≥ 2 sightings) and
+    /// their number of sightings.
+    pub fn part_reprojection(&self, st: &ModelState, k: usize) -> (f64, usize) {
+        let mut s = 0.0;
+        let mut n = 0;
+        if k >= self.active {
+            return (0.0, 0);
+        }
+        let poses = self.poses(st);
+        for (i, track) in self.parts[k].sightings.iter().enumerate() {
+            if track.len() < 2 {
+                continue;
+            }
+            let x = &st.shapes[k][i];
+            for &(f, uv) in track {
+                let p_w = poses[f][k] * x;
+                s += match self.project(f, &p_w, uv) {
+                    Some((r, _)) => r.norm_squared(),
+                    None => 2.0 * BEHIND_PX * BEHIND_PX,
+                };
+                n += 1;
+            }
+        }
+        (s, n)
+    }
+
+    /// Projection residual of a world point at frame f (`None` behind the camera).
+    pub fn residual(&self, f: usize, p_w: &P3, uv: [f64; 2]) -> Option<Vector2<f64>> {
+        self.project(f, p_w, uv).map(|(r, _)| r)
+    }
+
     fn smooth_weight(&self, k: usize) -> f64 {
         match self.parts[k].kind {
             JointKind::Revolute => self.smooth_rad,

@@ -62,6 +62,7 @@ pub mod ija;
 pub mod lm;
 pub mod oracle;
 pub mod pairwise;
+pub mod restart;
 pub mod so3;
 
 use asfm_types::geom::{Iso3, P3, V3};
@@ -75,7 +76,7 @@ use pairwise::{BicScores, EdgeData, PrismaticFit, RevoluteFit};
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// The artifacts articulate reads.
 #[derive(Debug, Clone, Copy)]
@@ -139,6 +140,23 @@ pub struct Params {
     /// Whether to compute the uncertainties (one more linearization and a dense inverse).
     /// Default true.
     pub uncertainty: bool,
+    /// Whether each IJA step first refines its new revolute part with the parent held and,
+    /// when the part then fits badly, tries hinge starts that do not use the part's rigid
+    /// motion (see [`restart`]). Default true.
+    pub hinge_restarts: bool,
+    /// A step is retried when its new part's reprojection RMS (refined with the parent held)
+    /// exceeds this multiple of the part's rigid-fit RMS (or of the root's RMS in the model,
+    /// if larger). > 1, default 1.3.
+    pub restart_rms_ratio: f64,
+    /// Axis directions on the half sphere tried by a restart, ≥ 1. Default 60 (every axis
+    /// within 20° of one).
+    pub restart_axes: usize,
+    /// Hinge starts kept per start shape after ranking (axes at least 30° apart), ≥ 1.
+    /// Default 3.
+    pub restart_per_start: usize,
+    /// LM iterations of each start (the pairwise one and the kept hinge starts) with the
+    /// parent held, before the whole model's LM, ≥ 1. Default 20.
+    pub restart_iterations: u64,
 }
 
 impl Default for Params {
@@ -159,6 +177,11 @@ impl Default for Params {
             bic_floor_rad: 1e-5,
             bic_floor_units: 1e-5,
             uncertainty: true,
+            hinge_restarts: true,
+            restart_rms_ratio: 1.3,
+            restart_axes: 60,
+            restart_per_start: 3,
+            restart_iterations: 20,
         }
     }
 }
@@ -251,6 +274,19 @@ impl Params {
         if !pos(self.bic_floor_units) {
             return Err(invalid("bic_floor_units", "must be finite and > 0"));
         }
+        if !(self.restart_rms_ratio.is_finite() && self.restart_rms_ratio > 1.0) {
+            return Err(invalid("restart_rms_ratio", "must be finite and > 1"));
+        }
+        if self.restart_axes == 0 {
+            return Err(invalid("restart_axes", "must be ≥ 1"));
+        }
+        if self.restart_per_start == 0 {
+            return Err(invalid("restart_per_start", "must be ≥ 1"));
+        }
+        if self.restart_iterations == 0 {
+            return Err(invalid("restart_iterations", "must be ≥ 1"));
+        }
+
         Ok(())
     }
 }
@@ -290,12 +326,34 @@ pub struct Report {
     pub step_reprojection_rms_px: Vec<f64>,
     /// LM iterations of each IJA step.
     pub step_iterations: Vec<u64>,
+    /// Reprojection RMS of each active part after each IJA step, pixels.
+    pub step_part_rms_px: Vec<Vec<f64>>,
+    /// The IJA steps (by the part they add) whose new part fitted badly from the pairwise start
+    /// and were restarted from hinge starts ([`restart`]).
+    pub restarts: Vec<RestartReport>,
     /// Every chain edge, in chain order.
     pub edges: Vec<EdgeReport>,
     /// The components merged into each model part.
     pub part_components: Vec<Vec<usize>>,
     /// σ of the reprojection residuals (pixels) used to scale the covariance.
     pub sigma_px: f64,
+}
+
+/// One IJA step that was restarted from hinge starts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RestartReport {
+    /// The model part the step adds.
+    pub part: usize,
+    /// The part's reprojection RMS from the pairwise start refined with its parent held,
+    /// pixels.
+    pub pairwise_part_rms_px: f64,
+    /// Its rigid fit's reprojection RMS, pixels.
+    pub rigid_rms_px: f64,
+    /// The part's reprojection RMS from the start kept, refined with its parent held (before
+    /// the whole model's LM), pixels.
+    pub held_part_rms_px: f64,
+    /// Whether a hinge start won (else the pairwise start was kept).
+    pub hinge_start_won: bool,
 }
 
 /// The joint fitted for a group, in the two bodies' frames.
@@ -315,6 +373,8 @@ struct Group {
     points: Vec<PointIdx>,
     shape: Vec<P3>,
     joint: Option<EdgeJoint>,
+    /// Reprojection RMS of the rigid fit of the group's first component, pixels.
+    rigid_rms_px: f64,
 }
 
 fn inlier_shape(body: &RigidBody) -> (Vec<PointIdx>, Vec<P3>) {
@@ -457,6 +517,7 @@ pub fn run_with_report(
         points: root_points,
         shape: root_shape,
         joint: None,
+        rigid_rms_px: root_body.reprojection_rms_px,
     }];
     let mut group_of: Vec<Option<usize>> = vec![None; ncomp];
     group_of[chain.root] = Some(0);
@@ -559,6 +620,7 @@ pub fn run_with_report(
                     points,
                     shape,
                     joint: Some(j),
+                    rigid_rms_px: body.reprojection_rms_px,
                 });
                 group_of[e.child] = Some(groups.len() - 1);
             }
@@ -674,12 +736,76 @@ pub fn run_with_report(
     progress.start("articulate: incremental joint addition", steps.len() as u64);
     let mut step_rms = Vec::new();
     let mut step_iters = Vec::new();
+    let mut step_part_rms = Vec::new();
+    let mut restarts = Vec::new();
+    model.set_active(1);
+    let root_rms_px = part_rms(&model, &st, 0);
     for active in steps {
         model.set_active(active);
-        let (best, _, iters) = lm::minimize(&model, st, params.max_iterations, params.tolerance)
+        let k = active - 1;
+        let mut trial = st;
+        if params.hinge_restarts && k > 0 && model.parts[k].kind == JointKind::Revolute {
+            // Oracle bodies carry no RMS; the root's fit then stands for the noise.
+            let rigid_rms_px = groups[k].rigid_rms_px.max(root_rms_px);
+            let pairwise = restart::Restart {
+                joint: trial.joints[k].clone(),
+                shape: trial.shapes[k].clone(),
+                score: f64::NAN,
+            };
+            let held = restart::refine_with_parent_held(
+                &model,
+                &trial,
+                k,
+                vec![pairwise],
+                params.restart_iterations,
+                params.tolerance,
+            )
+            .map_err(Error::Numerical)?;
+            if let Some(mut choice) = held.into_iter().next() {
+                if choice.rms_px > params.restart_rms_ratio * rigid_rms_px {
+                    let pairwise_part_rms_px = choice.rms_px;
+                    let placements = placements_of(&groups[k], &model.parts[k].sightings);
+                    let ranked = restart::hinge_restarts(
+                        &model,
+                        &trial,
+                        k,
+                        &placements,
+                        params.restart_axes,
+                        params.restart_per_start,
+                    );
+                    let refined = restart::refine_with_parent_held(
+                        &model,
+                        &trial,
+                        k,
+                        ranked,
+                        params.restart_iterations,
+                        params.tolerance,
+                    )
+                    .map_err(Error::Numerical)?;
+                    let won = match refined.into_iter().next() {
+                        Some(r) if r.cost < choice.cost => {
+                            choice = r;
+                            true
+                        }
+                        _ => false,
+                    };
+                    restarts.push(RestartReport {
+                        part: k,
+                        pairwise_part_rms_px,
+                        rigid_rms_px,
+                        held_part_rms_px: choice.rms_px,
+                        hinge_start_won: won,
+                    });
+                }
+                trial.joints[k] = choice.start.joint;
+                trial.shapes[k] = choice.start.shape;
+            }
+        }
+        let (best, _, iters) = lm::minimize(&model, trial, params.max_iterations, params.tolerance)
             .map_err(Error::Numerical)?;
         st = best;
         step_rms.push(rms(&model, &st));
+        step_part_rms.push((0..active).map(|k| part_rms(&model, &st, k)).collect());
         step_iters.push(iters);
         progress.message(&format!(
             "IJA step {}: {:.3} px",
@@ -789,11 +915,57 @@ pub fn run_with_report(
         pairwise_reprojection_rms_px: pairwise_rms,
         step_reprojection_rms_px: step_rms,
         step_iterations: step_iters,
+        step_part_rms_px: step_part_rms,
+        restarts,
         edges,
         part_components: groups.iter().map(|g| g.components.clone()).collect(),
         sigma_px: sigma2.sqrt(),
     };
     Ok((out, report))
+}
+
+/// Reprojection RMS of part k's sightings under the model, pixels (0 without sightings).
+fn part_rms(model: &Model<'_>, st: &ModelState, k: usize) -> f64 {
+    let (ssr, n) = model.part_reprojection(st, k);
+    if n > 0 { (ssr / n as f64).sqrt() } else { 0.0 }
+}
+
+/// The group's points in w at up to three frames, one per third of the frames where it has a
+/// pose, each the frame there with the most sightings.
+fn placements_of(group: &Group, sightings: &[Vec<(usize, [f64; 2])>]) -> Vec<restart::Placement> {
+    let frames = group.poses.len();
+    let mut seen = vec![0usize; frames];
+    for t in sightings {
+        for (f, _) in t {
+            if *f < frames && group.poses[*f].is_some() {
+                seen[*f] += 1;
+            }
+        }
+    }
+    let posed: Vec<usize> = (0..frames).filter(|&f| seen[f] > 0).collect();
+    if posed.is_empty() {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    for third in 0..3 {
+        let lo = posed.len() * third / 3;
+        let hi = (posed.len() * (third + 1) / 3).max(lo + 1).min(posed.len());
+        let Some(&f) = posed[lo..hi]
+            .iter()
+            .max_by_key(|&&f| (seen[f], std::cmp::Reverse(f)))
+        else {
+            continue;
+        };
+        if out.iter().any(|p: &restart::Placement| p.frame == f) {
+            continue;
+        }
+        let Some(pose) = group.poses[f] else { continue };
+        out.push(restart::Placement {
+            frame: f,
+            points_in_w: group.shape.iter().map(|x| pose * x).collect(),
+        });
+    }
+    out
 }
 
 /// Standard deviations of joint k's axis direction (radians) and location across the axis
