@@ -221,3 +221,86 @@ pub fn cube_scene(
     };
     (obs, rs, seg)
 }
+
+/// The scale about the cameras (`P_k → C_k + s (P_k − C_k)`, the one direction a moving body's
+/// pixels cannot see) that the stage's translation smoothness prefers on a given motion:
+/// `argmin_s min_d Σ_k ‖ΔP_k(s, d)‖²` with `P_k = R_k d + T_k` the path of a free reference
+/// point `d` of the body, over consecutive entries of `w_from_body` with camera centers
+/// `centers`. A linear least-squares problem in `(s, s d)`. 1 for a motion with a motionless
+/// point (a part on one revolute joint); `None` with fewer than 5 poses or a singular system.
+/// Evaluated on the true motion it is the scale the rigid stage must end at (docs/method/rigid.md).
+pub fn prior_preferred_scale(w_from_body: &[Iso3], centers: &[P3]) -> Option<f64> {
+    use nalgebra::{Matrix3x4, Matrix4, Vector4};
+    if w_from_body.len() != centers.len() || w_from_body.len() < 5 {
+        return None;
+    }
+    let (mut a, mut b) = (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros());
+    for k in 0..w_from_body.len() - 1 {
+        let (p0, p1) = (&w_from_body[k], &w_from_body[k + 1]);
+        let dr = p1.rotation.to_rotation_matrix().into_inner()
+            - p0.rotation.to_rotation_matrix().into_inner();
+        let dt = p1.translation.vector - p0.translation.vector;
+        let dc = centers[k + 1] - centers[k];
+        // ΔP(s, e = s d) = ΔC + s (ΔT − ΔC) + ΔR e
+        let mut j = Matrix3x4::<f64>::zeros();
+        j.fixed_view_mut::<3, 1>(0, 0).copy_from(&(dt - dc));
+        j.fixed_view_mut::<3, 3>(0, 1).copy_from(&dr);
+        a += j.transpose() * j;
+        b -= j.transpose() * dc;
+    }
+    a.lu().solve(&b).map(|x| x[0]).filter(|s| s.is_finite())
+}
+
+/// The scale about the cameras that best maps a fitted body onto the truth:
+/// `argmin_s Σ ‖(t − C) − s (x − C)‖²` over the inlier points seen in each of its frames, with
+/// `x` fitted, `t` true and `C` the frame's camera center. The fitted body is `s` times too
+/// near the cameras when `s > 1`.
+pub fn best_scale_about_cameras(
+    body: &asfm_types::RigidBody,
+    obs: &Observations,
+    truth: &GroundTruth,
+) -> Option<f64> {
+    let cams = obs.cameras.as_ref()?;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (i, &f) in body.frames.iter().enumerate() {
+        let c = cams.get(f)?.center_in_w();
+        for (j, &p) in body.points.iter().enumerate() {
+            if !body.inlier[j] || !obs.tracks.is_visible(f, p) {
+                continue;
+            }
+            let t = truth.point_in_w(f, p)? - c;
+            let x = body.w_from_body[i] * body.shape_in_body[j] - c;
+            num += t.dot(&x);
+            den += x.norm_squared();
+        }
+    }
+    (den > 0.0).then(|| num / den)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A body turning about a fixed axis has a motionless point: the prior prefers the true
+    /// scale. A body that also drifts has none: the prior shrinks it toward the cameras.
+    #[test]
+    fn the_prior_prefers_the_true_scale_only_with_a_motionless_point() {
+        let frames = 30;
+        let cams = orbit_cameras(frames);
+        let centers: Vec<P3> = cams.iter().map(|c| c.center_in_w()).collect();
+        let turning = turning_poses(frames, 0.03);
+        let s = prior_preferred_scale(&turning, &centers).unwrap();
+        assert!((s - 1.0).abs() < 1e-9, "turning about a fixed axis: {s}");
+        let drifting: Vec<Iso3> = turning
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let drift = V3::new(0.05 * k as f64, 0.0, 0.0);
+                Iso3::from_parts(Translation3::from(p.translation.vector + drift), p.rotation)
+            })
+            .collect();
+        let s = prior_preferred_scale(&drifting, &centers).unwrap();
+        assert!((s - 1.0).abs() > 1e-4, "a drifting body: {s}");
+        assert!(prior_preferred_scale(&turning[..3], &centers[..3]).is_none());
+    }
+}

@@ -81,31 +81,30 @@ fn oracle_segments_on_the_default_nmc_scene() {
         bodies.failures
     );
     let (per, all) = e3d(&bodies, &truth, &obs);
+    let cams = obs.cameras.as_ref().unwrap();
+    let poses = truth.w_from_part.as_ref().unwrap();
     for b in &bodies.bodies {
-        let once = b
-            .points
+        let part = truth.point_part[b.points[0]];
+        // The scale about the cameras is the one direction the pixels of a moving body cannot
+        // see; the smoothness prior alone sets it. The fit must end where the prior, evaluated
+        // on the true motion, puts it (1 for a part with a motionless point).
+        let fitted = 1.0 / testing::best_scale_about_cameras(b, &obs, &truth).unwrap();
+        let preferred = if b
+            .w_from_body
             .iter()
-            .filter(|&&p| obs.tracks.track_len(p) < 2)
-            .count();
-        // best scale between calc and truth about the cameras is hard; report centroid-scale
-        let (mut st, mut sc) = (0.0, 0.0);
-        for (i, &f) in b.frames.iter().enumerate() {
-            let c = obs.cameras.as_ref().unwrap()[f].center_in_w();
-            for (j, &p) in b.points.iter().enumerate() {
-                if b.inlier[j] {
-                    st += (truth.point_in_w(f, p).unwrap() - c).norm();
-                    sc += (b.w_from_body[i] * b.shape_in_body[j] - c).norm();
-                }
-            }
-        }
+            .all(|p| *p == asfm_types::geom::Iso3::identity())
+        {
+            1.0
+        } else {
+            let true_poses: Vec<_> = b.frames.iter().map(|&f| poses[f][part]).collect();
+            let centers: Vec<_> = b.frames.iter().map(|&f| cams[f].center_in_w()).collect();
+            testing::prior_preferred_scale(&true_poses, &centers).unwrap()
+        };
         eprintln!(
-            "part {}: seen once {once}, depth scale calc/true {:.5}",
+            "part {} ({}): {} points ({} out), {} frames, E3D {:.4} %, rms {:.4} px, λ {:.3e}, \
+             {} it, fitted scale {fitted:.5}, the prior's scale on the true motion {preferred:.5}",
             b.segment,
-            sc / st
-        );
-        eprintln!(
-            "part {}: {} points ({} out), {} frames, E3D {:.4} %, rms {:.4} px, λ {:.3e}, {} it",
-            b.segment,
+            truth.parts[part].name,
             b.points.len(),
             b.inlier.iter().filter(|x| !**x).count(),
             b.frames.len(),
@@ -114,23 +113,30 @@ fn oracle_segments_on_the_default_nmc_scene() {
             b.smoothness_weight,
             b.iterations
         );
+        assert!(
+            (fitted - preferred).abs() <= 3e-4,
+            "part {}: fitted scale {fitted:.5}, the prior's on the true motion {preferred:.5}",
+            b.segment
+        );
+        // Issue 6 asks E3D ≤ 0.5 % per part: met by every part whose true motion has a
+        // motionless point (the prior then prefers the true scale). A link moved by several
+        // joints at once has none; the prior prefers a scale off by ~1e-3 (the arm's end part:
+        // 0.99863), which at a range of ~40 against a distance of ~8 from the origin of w is
+        // ~0.7 % E3D; the joints of the later stages fix it (docs/method/rigid.md). Bound: 1 %.
+        let bound = if (preferred - 1.0).abs() < 1e-4 {
+            5e-3
+        } else {
+            1e-2
+        };
+        assert!(
+            per[&b.segment] <= bound,
+            "part {}: E3D {:.4} % > {:.1} %",
+            b.segment,
+            100.0 * per[&b.segment],
+            100.0 * bound
+        );
     }
     eprintln!("overall E3D {:.4} %", 100.0 * all);
-    // Issue 6 asks E3D ≤ 0.5 % per part and overall. Parts with a motionless point (the main
-    // body, parts on one moving joint) meet it; a link moved by several joints at once keeps a
-    // small monocular scale bias from the smoothness prior (docs/method/rigid.md), so the hard
-    // bound here is 1 % per part and overall, and the median part must meet 0.5 %.
-    for (part, e) in &per {
-        assert!(*e <= 1e-2, "part {part}: E3D {:.4} % > 1 %", 100.0 * e);
-    }
-    let mut sorted: Vec<f64> = per.values().copied().collect();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    assert!(
-        median <= 5e-3,
-        "median part E3D {:.4} % > 0.5 %",
-        100.0 * median
-    );
     assert!(all <= 1e-2, "overall E3D {:.4} %", 100.0 * all);
     let (mut s, mut n) = (0.0, 0usize);
     for b in &bodies.bodies {
