@@ -1,12 +1,16 @@
 //! Prints the rayspace stage metrics on a simulated scene:
 //! `cargo run -p asfm-rayspace --example rayspace_report -- ROUTE NOISE_PX [GAMMA_S_PX] [LAMBDA] [D_OMEGA] [PRIOR] [NOISE_PX] [TEST] [MOTION_DEGREE]`
 //! with ROUTE `nmc` or `flyby`, PRIOR `static` or `scene`, TEST `epipolar`, `both` or `motion`
-//! (default), MOTION_DEGREE the degree of the motion test.
+//! (default), MOTION_DEGREE the degree of the motion test. Environment: RAYSPACE_SEED (sim
+//! seed), RAYSPACE_PATCH / RAYSPACE_NEIGHBOUR (0 or 1), RAYSPACE_K3, RAYSPACE_MINCOMMON,
+//! RAYSPACE_K, RAYSPACE_TAU (params), RAYSPACE_FALSE / RAYSPACE_MISSED (list misclassified
+//! points), RAYSPACE_REPEAT (rerun the stage for CPU-time measurements).
 
 use asfm_rayspace::{DepthPrior, Input, Params, run, stage_metrics};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    let env = |name: &str| std::env::var(name).ok().and_then(|s| s.parse::<f64>().ok());
     let arg = |i: usize| args.get(i).and_then(|s| s.parse::<f64>().ok());
     let route = match args.get(1).map(String::as_str) {
         Some("flyby") => asfm_sim::Route::Flyby,
@@ -15,6 +19,7 @@ fn main() {
     let sim = asfm_sim::Params {
         route,
         noise_px: arg(2).unwrap_or(0.5),
+        seed: env("RAYSPACE_SEED").map_or(asfm_sim::Params::default().seed, |s| s as u64),
         ..asfm_sim::Params::default()
     };
     let mut params = Params::default();
@@ -39,6 +44,24 @@ fn main() {
     }
     if let Some(d) = arg(9) {
         params.motion_degree = d as usize;
+    }
+    if let Some(v) = env("RAYSPACE_PATCH") {
+        params.patch_test = v != 0.0;
+    }
+    if let Some(v) = env("RAYSPACE_NEIGHBOUR") {
+        params.neighbour_check = v != 0.0;
+    }
+    if let Some(v) = env("RAYSPACE_K") {
+        params.neighbours = v as usize;
+    }
+    if let Some(v) = env("RAYSPACE_MINCOMMON") {
+        params.neighbour_min_common_frames = v as usize;
+    }
+    if let Some(v) = env("RAYSPACE_K3") {
+        params.patch_neighbours = v as usize;
+    }
+    if let Some(v) = env("RAYSPACE_TAU") {
+        params.neighbour_comoving_sigmas = v;
     }
     if args.get(6).map(String::as_str) == Some("scene") {
         params.depth_prior = DepthPrior::SceneDepth;
@@ -129,6 +152,21 @@ fn main() {
     );
     // RAYSPACE_FALSE=1 lists the moving points flagged stationary: their part, sightings, and
     // how far the true point moved over its visible frames (units) and in the image (px).
+    // RAYSPACE_MISSED=1 lists the main-body points not flagged stationary.
+    if std::env::var("RAYSPACE_MISSED").is_ok() {
+        for (p, r) in rays.points.iter().enumerate() {
+            if r.status == asfm_types::RayStatus::Ok
+                && !r.stationary
+                && scene.truth.point_part[p] == scene.truth.root_part
+            {
+                println!(
+                    "missed p{p} n {} score {:.2}",
+                    scene.observations.tracks.track(p).len(),
+                    r.epipolar_score_px.unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
     if std::env::var("RAYSPACE_FALSE").is_ok() {
         let obs = &scene.observations;
         let cams = obs.cameras.as_ref().expect("sim has cameras");

@@ -29,7 +29,17 @@
 //!   (precision 0.31 on the NMC at full recall), while the residual of one fixed point over the
 //!   whole track separates them far better (precision 0.90, recall 0.998); the seed itself
 //!   warns that "a simple threshold may not be capable of segmenting points that are
-//!   stationary" under noise;
+//!   stationary" under noise; then a likelihood-ratio test against a smooth (polynomial)
+//!   motion of the track ([`motion::no_motion_detected`]);
+//! - the **patch test** ([`Params::patch_test`], stage version 3): the main body is one rigid
+//!   body, so a candidate is tested jointly with its k₃ nearest candidates in 3D against one
+//!   common rigid motion ([`motion::RigidShare`]; small, consistent misfits of many points add
+//!   up while the degrees of freedom stay 6d), and is moving when its patch moves and its own
+//!   track leans toward its neighbours' motion; follow-up passes take in candidates whose own
+//!   evidence along the motion of their moving neighbours is significant, and a candidate far
+//!   outside the cloud of candidates (a short track's wrong triangulation) is not stationary;
+//! - then the image **neighbour check** ([`neighbours`]): label propagation over "moves
+//!   rigidly with" in the image;
 //! - γs = 1.5 px = 3σ for the default σ = 0.5 px (the largest score of a main-body point on
 //!   the default scenes is 0.9 px on the NMC and 1.3 px on the fly-by); scale γs and σ
 //!   together for other noise;
@@ -45,13 +55,13 @@
 //!   the stationary points in that frame (the "scene depth") when that triangulation is
 //!   degenerate or behind a camera ([`DepthPrior`]).
 //!
-//! **Limits** (measured on the default sim scenes, see `docs/method/rayspace.md`): at
-//! σ = 0.5 px the stationary precision is 0.90 (NMC) and 0.71 (fly-by) at recall ≥ 0.998, since
-//! a few per cent of the moving points (the arm's base yaws, so its points move nearly along
-//! their epipolar lines; points near a hinge barely move) look fixed at that noise; precision
-//! ≥ 0.99 holds up to σ ≈ 0.1 px (with γs and σ scaled). Moving-point paths are 2.6-4.5×
-//! worse on the fly-by than on the NMC, for every part: the seed's warning that ray-space paths
-//! are poor when the camera turns less than the parts holds.
+//! **Limits** (measured on the default sim scenes, seeds 1-5, see `docs/method/rayspace.md`):
+//! at σ = 0.5 px the stationary precision is 0.983-0.991 (NMC) and 0.988-0.994 (fly-by), the
+//! recall 0.993-1.000 and 0.983-0.994; what is left are points next to a hinge that travel
+//! 1-2 px in all and a few arm-base points whose 3D neighbourhood is mostly main body.
+//! Precision ≥ 0.99 on every seed is not reached. Moving-point paths are 2.6-4.5× worse on the
+//! fly-by than on the NMC, for every part: the seed's warning that ray-space paths are poor
+//! when the camera turns less than the parts holds.
 //!
 //! **Determinism.** Points are processed in parallel (rayon) and collected in column order; the
 //! per-frame scene depths are medians (order-free). The output is identical for any thread
@@ -90,7 +100,7 @@ use serde::{Deserialize, Serialize};
 use triangulate::Triangulation;
 
 /// Bump when the output changes for the same input and params.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// The artifacts rayspace reads.
 #[derive(Debug, Clone, Copy)]
@@ -142,7 +152,7 @@ pub struct Params {
     /// (3σ for the default σ = 0.5 px: the largest score of a main-body point on the default
     /// NMC and fly-by is 0.9 and 1.3 px). Scale it with σ.
     pub gamma_s_px: f64,
-    /// The stationarity test. Default `epipolar_and_reprojection`.
+    /// The per-track stationarity test. Default `epipolar_reprojection_and_motion`.
     pub stationary_test: StationaryTest,
     /// σ: the pixel noise (per coordinate) the reprojection test expects, pixels, > 0.
     /// Default 0.5 (the sim default).
@@ -161,18 +171,43 @@ pub struct Params {
     /// The depth prior of moving points. Default `static_triangulation`.
     pub depth_prior: DepthPrior,
     /// d: the degree of the polynomial motion the likelihood-ratio test of
-    /// `epipolar_reprojection_and_motion` fits (3d extra unknowns), 1 ..= 8. Default 3.
+    /// `epipolar_reprojection_and_motion` fits (3d extra unknowns), and of the common rigid
+    /// motion of the patch test (6d unknowns), 1 ..= 8. Default 2.
     pub motion_degree: usize,
     /// Whether a point that passes the stationarity test is also checked against its
     /// neighbours (see [`neighbours`]): it is moving when most of the neighbours that move
     /// rigidly with it are moving. Default true.
     pub neighbour_check: bool,
+    /// Whether a candidate is also tested jointly with its `patch_neighbours` nearest
+    /// candidates in 3D against one common rigid motion (see [`motion::RigidShare`]): moving
+    /// when `Λ_patch ≥ χ²_{1−α}(rank ≤ 6d)` at the quantile `reprojection_z` and the degree
+    /// `motion_degree`, and its own track prefers that motion to standing still. Default true.
+    pub patch_test: bool,
+    /// k₃: how many nearest candidates in 3D (by static triangulation) form a candidate's
+    /// patch in the patch test, ≥ 1. Default 8.
+    pub patch_neighbours: usize,
+    /// z_f: the follow-up passes of the patch test turn a candidate moving when its own
+    /// evidence along the motion of its moving patch neighbours (estimated from them alone,
+    /// [`motion::follows`]), a standard normal variable for a fixed point, reaches this.
+    /// Unitless, > 0. Default 1.645 (one-sided 5 %: it is only asked of candidates next to
+    /// moving candidates).
+    pub patch_follow_z: f64,
+    /// c: a candidate whose k₃-th nearest candidate in 3D (see `patch_neighbours`) is more
+    /// than c times the median of that distance over all candidates away is not stationary:
+    /// the main body is one connected cloud, and a point far outside it is a short track's
+    /// wrong triangulation (on the fly-by, wrist points seen 2-4 times, placed 1-8 units
+    /// off). Unitless, > 0. Default 6 (5 lost main-body points on fly-by seed 4, 6 none on
+    /// seeds 1-5; docs/method/rayspace.md).
+    pub isolation_factor: f64,
     /// k: how many nearest image neighbours the neighbour check looks at, ≥ 1. Default 8.
     pub neighbours: usize,
     /// τ / σ: a neighbour moves rigidly with the point when the RMS change of their image
     /// offset is below τ = this × `noise_px` (two fixed points alone give 2σ), > 0. Default 3.
     pub neighbour_comoving_sigmas: f64,
-    /// The fewest frames a neighbour must share with the point to count, ≥ 2. Default 5.
+    /// The fewest frames a neighbour must share with the point to count in the neighbour
+    /// check, ≥ 2. Default 20 (stage version 3; with 5, fixed and moving points seen together
+    /// over a few frames counted as co-moving and the check cost the fly-by 2-6 % of its main
+    /// body on sim seeds 2-5).
     pub neighbour_min_common_frames: usize,
     /// λ: the weight of the depth prior against the links of eq. 2 (whose ω ≤ 1), unitless,
     /// must be positive (it fixes the gauge). Default 10⁻⁴: on the default scenes the
@@ -192,9 +227,13 @@ impl Default for Params {
             depth_prior: DepthPrior::StaticTriangulation,
             motion_degree: 2,
             neighbour_check: true,
+            patch_test: true,
+            patch_neighbours: 8,
+            patch_follow_z: 1.645,
+            isolation_factor: 6.0,
             neighbours: 8,
             neighbour_comoving_sigmas: 3.0,
-            neighbour_min_common_frames: 5,
+            neighbour_min_common_frames: 20,
             depth_prior_weight: 1e-4,
         }
     }
@@ -219,6 +258,14 @@ impl Params {
         positive("weight_scale_px", self.weight_scale_px)?;
         positive("depth_prior_weight", self.depth_prior_weight)?;
         positive("neighbour_comoving_sigmas", self.neighbour_comoving_sigmas)?;
+        positive("patch_follow_z", self.patch_follow_z)?;
+        positive("isolation_factor", self.isolation_factor)?;
+        if self.patch_neighbours == 0 {
+            return Err(Error::InvalidParam {
+                field: "patch_neighbours".into(),
+                problem: "must be at least 1".into(),
+            });
+        }
         if self.neighbours == 0 {
             return Err(Error::InvalidParam {
                 field: "neighbours".into(),
@@ -277,6 +324,8 @@ pub enum Error {
 struct Scored {
     /// Frames of the sightings, increasing.
     frames: Vec<usize>,
+    /// The pixels of the sightings.
+    uvs: Vec<[f64; 2]>,
     /// The rays `(C_k, D_k)` of the sightings.
     rays: Vec<(P3, V3)>,
     /// Epipolar distance of sighting k + 1 from the line of sighting k, pixels (length n − 1).
@@ -374,6 +423,7 @@ fn score_point(obs: &Observations, cams: &[Camera], p: usize, params: &Params) -
     };
     Some(Scored {
         frames,
+        uvs,
         rays,
         link_px,
         score_px,
@@ -509,6 +559,154 @@ fn smooth_point(
     })
 }
 
+/// The patch test (see [`motion::RigidShare`]) over the candidates (points that passed the
+/// per-track tests), each with its patch: its k₃ nearest candidates in 3D, by static
+/// triangulation. Returns the flag per point (true = moving):
+/// 1. a candidate far outside the cloud of candidates (its k₃-th neighbour more than
+///    `isolation_factor` × the median of that distance away) is moving;
+/// 2. a candidate is moving when its patch, itself included, shows a common rigid motion,
+///    `Λ ≥ χ²_{1−α}(rank)`, and its own track leans toward the motion of the others
+///    ([`motion::moves_with_patch`]);
+/// 3. follow-up passes until nothing changes: a candidate whose evidence along the motion of
+///    its moving patch neighbours (estimated from them alone) reaches `patch_follow_z` is
+///    moving ([`motion::follows`]).
+fn patch_moving(
+    obs: &Observations,
+    cams: &[Camera],
+    scored: &[Option<Scored>],
+    candidates: &[bool],
+    params: &Params,
+) -> Vec<bool> {
+    let positions: Vec<Option<P3>> = scored
+        .iter()
+        .zip(candidates)
+        .map(|(s, &c)| match s.as_ref().map(|s| s.triangulation) {
+            Some(Triangulation::Point { p_in_w, .. }) if c => Some(p_in_w),
+            _ => None,
+        })
+        .collect();
+    let count = positions.iter().flatten().count();
+    if count == 0 {
+        return vec![false; scored.len()];
+    }
+    let center = P3::from(
+        positions
+            .iter()
+            .flatten()
+            .fold(V3::zeros(), |acc, p| acc + p.coords)
+            / count as f64,
+    );
+    let t_range = (0..obs.frames()).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), f| {
+        let t = obs.times_s.get(f).copied().unwrap_or(f as f64);
+        (lo.min(t), hi.max(t))
+    });
+    let shares: Vec<Option<motion::RigidShare>> = scored
+        .par_iter()
+        .zip(&positions)
+        .map(|(s, p)| {
+            let (s, p) = (s.as_ref()?, p.as_ref()?);
+            motion::rigid_share(
+                p,
+                &s.frames,
+                &s.uvs,
+                cams,
+                &obs.times_s,
+                t_range,
+                params.motion_degree,
+                &center,
+            )
+        })
+        .collect();
+    let members: Vec<(usize, P3)> = positions
+        .iter()
+        .enumerate()
+        .filter(|&(p, _)| shares[p].is_some())
+        .filter_map(|(p, x)| Some((p, (*x)?)))
+        .collect();
+    // The k₃ nearest members of every candidate, nearest first.
+    let patches: Vec<Vec<usize>> = (0..scored.len())
+        .into_par_iter()
+        .map(|p| {
+            let Some(x) = positions[p].filter(|_| candidates[p] && shares[p].is_some()) else {
+                return Vec::new();
+            };
+            let mut by_distance: Vec<(f64, usize)> = members
+                .iter()
+                .filter(|&&(q, _)| q != p)
+                .map(|&(q, y)| ((y - x).norm_squared(), q))
+                .collect();
+            let k = params.patch_neighbours.min(by_distance.len());
+            if k == 0 {
+                return Vec::new();
+            }
+            let order =
+                |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+            by_distance.select_nth_unstable_by(k - 1, order);
+            by_distance.truncate(k);
+            by_distance.sort_by(order);
+            by_distance.into_iter().map(|(_, q)| q).collect()
+        })
+        .collect();
+    let kth: Vec<Option<f64>> = (0..scored.len())
+        .map(|p| {
+            let x = positions[p]?;
+            let q = *patches[p].last()?;
+            Some((positions[q]? - x).norm())
+        })
+        .collect();
+    let mut kth_all: Vec<f64> = kth.iter().flatten().copied().collect();
+    let kth_median = median(&mut kth_all).unwrap_or(f64::INFINITY);
+    let isolated: Vec<bool> = kth
+        .iter()
+        .map(|d| d.is_some_and(|d| d > params.isolation_factor * kth_median))
+        .collect();
+    let mut moving: Vec<bool> = (0..scored.len())
+        .into_par_iter()
+        .map(|p| {
+            let Some(own) = shares[p].as_ref() else {
+                return false;
+            };
+            if isolated[p] {
+                return true;
+            }
+            if patches[p].is_empty() {
+                return false;
+            }
+            let others: Vec<&motion::RigidShare> = patches[p]
+                .iter()
+                .filter_map(|&q| shares[q].as_ref())
+                .collect();
+            motion::moves_with_patch(own, &others, params.noise_px, params.reprojection_z)
+        })
+        .collect();
+    // Follow-up passes: a candidate whose own track follows the motion of its moving
+    // neighbours (estimated from them alone) is moving too.
+    for _pass in 0..scored.len() {
+        let flips: Vec<usize> = (0..scored.len())
+            .into_par_iter()
+            .filter(|&p| !moving[p] && shares[p].is_some() && !patches[p].is_empty())
+            .filter(|&p| {
+                let others: Vec<&motion::RigidShare> = patches[p]
+                    .iter()
+                    .filter(|&&q| moving[q])
+                    .filter_map(|&q| shares[q].as_ref())
+                    .collect();
+                !others.is_empty()
+                    && shares[p].as_ref().is_some_and(|own| {
+                        motion::follows(own, &others, params.noise_px) >= params.patch_follow_z
+                    })
+            })
+            .collect();
+        if flips.is_empty() {
+            break;
+        }
+        for p in flips {
+            moving[p] = true;
+        }
+    }
+    moving
+}
+
 fn too_few() -> PointRays {
     PointRays {
         status: RayStatus::TooFewSightings,
@@ -539,21 +737,38 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
         .collect();
     progress.finish();
 
-    if params.neighbour_check {
-        let stationary: Vec<bool> = scored
+    if params.neighbour_check || params.patch_test {
+        let candidates: Vec<bool> = scored
             .iter()
             .map(|s| s.as_ref().is_some_and(|s| s.stationary))
             .collect();
-        let moves = neighbours::moves_with_neighbours(
+        let everyone = vec![true; npts];
+        let neighbours = neighbours::comoving_neighbours(
             &obs.tracks,
-            &stationary,
+            &candidates,
+            &everyone,
             params.neighbours,
             params.neighbour_min_common_frames,
             params.neighbour_comoving_sigmas * params.noise_px,
         );
-        for (s, moves) in scored.iter_mut().zip(moves) {
-            if let Some(s) = s.as_mut().filter(|_| moves) {
-                s.stationary = false;
+        if params.patch_test {
+            let moving = patch_moving(obs, cams, &scored, &candidates, params);
+            for (s, moving) in scored.iter_mut().zip(moving) {
+                if let Some(s) = s.as_mut().filter(|_| moving) {
+                    s.stationary = false;
+                }
+            }
+        }
+        if params.neighbour_check {
+            let stationary: Vec<bool> = scored
+                .iter()
+                .map(|s| s.as_ref().is_some_and(|s| s.stationary))
+                .collect();
+            let moves = neighbours::moves_with_neighbours(&stationary, &neighbours);
+            for (s, moves) in scored.iter_mut().zip(moves) {
+                if let Some(s) = s.as_mut().filter(|_| moves) {
+                    s.stationary = false;
+                }
             }
         }
     }
@@ -841,6 +1056,118 @@ mod tests {
         use serde::de::value::{Error as DeError, MapDeserializer};
         let empty: Vec<(String, String)> = Vec::new();
         Params::deserialize(MapDeserializer::<_, DeError>::new(empty.into_iter())).unwrap()
+    }
+
+    /// A 3 × 3 plate of points about (0.3, 0.2, 1) seen by 40 orbit cameras, noise-free, turning
+    /// about the z axis by `total_rad` over the route; its shares in the rigid-motion test and
+    /// their single-point statistics at σ = 0.5 px.
+    fn plate_shares(total_rad: f64) -> Vec<motion::RigidShare> {
+        let n = 40;
+        let cams = orbit(n, 25.0, 1.5);
+        let times: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let frames: Vec<usize> = (0..n).collect();
+        let mut shares = Vec::new();
+        for a in 0..3 {
+            for b in 0..3 {
+                let p0 = P3::new(0.3 + 0.3 * a as f64, 0.2 + 0.3 * b as f64, 1.0);
+                let uvs: Vec<[f64; 2]> = (0..n)
+                    .map(|f| {
+                        let angle = total_rad * f as f64 / (n - 1) as f64;
+                        let rot = Rot3::from_axis_angle(&V3::z_axis(), angle);
+                        cams[f].project(&(rot * p0)).unwrap()
+                    })
+                    .collect();
+                let rays: Vec<(P3, V3)> = frames
+                    .iter()
+                    .zip(&uvs)
+                    .map(|(&f, &uv)| (cams[f].center_in_w(), cams[f].ray_in_w(uv)))
+                    .collect();
+                let Triangulation::Point { p_in_w, .. } = triangulate::triangulate(&rays) else {
+                    panic!("the plate triangulates");
+                };
+                shares.push(
+                    motion::rigid_share(
+                        &p_in_w,
+                        &frames,
+                        &uvs,
+                        &cams,
+                        &times,
+                        (0.0, (n - 1) as f64),
+                        2,
+                        &P3::origin(),
+                    )
+                    .unwrap(),
+                );
+            }
+        }
+        shares
+    }
+
+    #[test]
+    fn a_fixed_patch_shows_no_rigid_motion() {
+        let shares = plate_shares(0.0);
+        let all: Vec<&motion::RigidShare> = shares.iter().collect();
+        let (statistic, rank) = motion::patch_statistic(&all, 0.5);
+        assert!(statistic < 1e-9, "noise-free fixed patch: Λ = {statistic}");
+        assert_eq!(
+            rank, 12,
+            "a 3 × 3 plate determines a rigid motion of degree 2"
+        );
+        let (single, single_rank) = motion::patch_statistic(&all[..1], 0.5);
+        assert!(single < 1e-9);
+        assert_eq!(
+            single_rank, 6,
+            "one point determines only its own 3d coefficients"
+        );
+    }
+
+    #[test]
+    fn a_slowly_turning_patch_adds_up_coherently() {
+        // 0.05 rad over 40 frames: each point moves ≈ 0.05 units, a tenth of a pixel per
+        // frame. The patch statistic gathers (nearly) every point's signal into 12 dof.
+        let shares = plate_shares(0.05);
+        let all: Vec<&motion::RigidShare> = shares.iter().collect();
+        let singles: Vec<f64> = all
+            .iter()
+            .map(|s| motion::patch_statistic(&[*s], 0.5).0)
+            .collect();
+        let sum: f64 = singles.iter().sum();
+        let max = singles.iter().copied().fold(0.0, f64::max);
+        let (joint, rank) = motion::patch_statistic(&all, 0.5);
+        assert_eq!(rank, 12);
+        assert!(
+            joint > 0.9 * sum && joint <= sum * (1.0 + 1e-6),
+            "joint {joint} vs the sum of singles {sum}"
+        );
+        assert!(joint > 3.0 * max, "joint {joint}, largest single {max}");
+        // At σ = 0.5 px no point alone reaches its χ²(6) quantile, the patch passes χ²(12).
+        let z = Params::default().reprojection_z;
+        eprintln!(
+            "singles {singles:?} joint {joint} q6 {} q12 {}",
+            chi2_quantile(6.0, z),
+            chi2_quantile(12.0, z)
+        );
+        assert!(max < chi2_quantile(6.0, z), "largest single {max}");
+        assert!(joint >= chi2_quantile(12.0, z), "joint {joint}");
+        assert!(motion::moves_with_patch(all[0], &all[1..], 0.5, z));
+        // Its own track follows the others' motion, with about its whole signal.
+        let follow = motion::follows(all[4], &[all[0], all[1], all[2], all[6], all[8]], 0.5);
+        assert!(follow > 0.0);
+        assert!(
+            follow * follow <= singles[4] * (1.0 + 1e-6) && follow * follow > 0.8 * singles[4],
+            "z² = {} vs the point's own Λ {}",
+            follow * follow,
+            singles[4]
+        );
+    }
+
+    #[test]
+    fn a_fixed_point_does_not_follow_a_moving_patch() {
+        let moving = plate_shares(0.05);
+        let fixed = plate_shares(0.0);
+        let others: Vec<&motion::RigidShare> = moving[1..].iter().collect();
+        let z = motion::follows(&fixed[0], &others, 0.5);
+        assert!(z.abs() < 1e-6, "noise-free fixed point: z = {z}");
     }
 
     #[test]

@@ -128,6 +128,175 @@ pub fn no_motion_detected(
     statistic < chi2_quantile((3 * degree) as f64, z)
 }
 
+/// One candidate's share of the joint test of a patch against a common rigid motion.
+///
+/// A patch of points that all move with one part follows, to first order about their static
+/// triangulations `S_i`, `S_i(t) = S_i + δ_i + a(t) × (S_i − c) + b(t)`, with `a`, `b`
+/// polynomials `Σ_{j=1..d} P_j(x(t)) (a_j, b_j)` in the time `x(t)` mapped onto [−1, 1] over
+/// the whole sequence (a polynomial of degree d restricted to a track's own span is one again,
+/// so every point's share is computed once). Eliminating each point's own `δ_i` (its
+/// Gauss-Newton correction as a fixed point) leaves `N_i = G_iᵀ Q_i G_i`, `b_i = G_iᵀ Q_i r_i`,
+/// with `G_i` the 2n × 6d design of the common motion, `r_i` the reprojection residuals and
+/// `Q_i` the projector off the columns of `J_i` (the 2n × 3 Jacobians). The patch's statistic
+/// is `Λ = (Σ b_i)ᵀ (Σ N_i)⁺ (Σ b_i) / σ²`, χ² with rank(Σ N_i) ≤ 6d degrees of freedom when
+/// all its points are fixed: small, consistent misfits of many points add up coherently
+/// while the degrees of freedom stay those of one motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigidShare {
+    /// `G_iᵀ Q_i G_i`, 6d × 6d, pixels² per unit².
+    pub normal: DMatrix<f64>,
+    /// `G_iᵀ Q_i r_i`, 6d, pixels² per unit.
+    pub rhs: DVector<f64>,
+}
+
+/// The share of one track `(frames, uvs)` triangulated at `p_in_w` in the rigid-motion test of
+/// a patch (see [`RigidShare`]); `center` is the reference point c of the rotations (any fixed
+/// point: the statistic does not depend on it; a nearby one keeps the system well scaled) and
+/// `t_range` the time span of the whole sequence. `None` when a sighting is behind its camera.
+#[allow(clippy::too_many_arguments)]
+pub fn rigid_share(
+    p_in_w: &P3,
+    frames: &[usize],
+    uvs: &[[f64; 2]],
+    cams: &[Camera],
+    times_s: &[f64],
+    t_range: (f64, f64),
+    degree: usize,
+    center: &P3,
+) -> Option<RigidShare> {
+    let n = frames.len();
+    let time = |f: usize| times_s.get(f).copied().unwrap_or(f as f64);
+    let span = t_range.1 - t_range.0;
+    let arm = p_in_w - center;
+    // d(a × arm)/da = −[arm]×.
+    let minus_cross = nalgebra::Matrix3::new(
+        0.0, arm.z, -arm.y, //
+        -arm.z, 0.0, arm.x, //
+        arm.y, -arm.x, 0.0,
+    );
+    let mut residual = DVector::zeros(2 * n);
+    let mut jac = DMatrix::zeros(2 * n, 3);
+    let mut design = DMatrix::zeros(2 * n, 6 * degree);
+    for (k, (&f, &uv)) in frames.iter().zip(uvs).enumerate() {
+        let (r, jacobian) = residual_and_jacobian(&cams[f], p_in_w, uv)?;
+        residual.rows_mut(2 * k, 2).copy_from(&r);
+        jac.view_mut((2 * k, 0), (2, 3)).copy_from(&jacobian);
+        let x = if span > 0.0 {
+            2.0 * (time(f) - t_range.0) / span - 1.0
+        } else {
+            0.0
+        };
+        let j_rot = jacobian * minus_cross;
+        for (j, p_j) in legendre(x, degree).into_iter().enumerate() {
+            design
+                .view_mut((2 * k, 6 * j), (2, 3))
+                .copy_from(&(j_rot * p_j));
+            design
+                .view_mut((2 * k, 6 * j + 3), (2, 3))
+                .copy_from(&(jacobian * p_j));
+        }
+    }
+    // Q = I − J (JᵀJ)⁻¹ Jᵀ applied through the 3 × 3 normal matrix of J.
+    let jtj = jac.transpose() * &jac;
+    let jtj_inv = jtj.try_inverse()?;
+    let jt_g = jac.transpose() * &design;
+    let jt_r = jac.transpose() * &residual;
+    let normal = design.transpose() * &design - jt_g.transpose() * &jtj_inv * &jt_g;
+    let rhs = design.transpose() * &residual - jt_g.transpose() * &jtj_inv * &jt_r;
+    Some(RigidShare { normal, rhs })
+}
+
+/// The joint statistic of a patch, `Λ = bᵀ N⁺ b / σ²` with `N = Σ N_i`, `b = Σ b_i`, and its
+/// degrees of freedom (the numerical rank of N: eigenvalues above 10⁻⁹ of the largest).
+pub fn patch_statistic(shares: &[&RigidShare], noise_px: f64) -> (f64, usize) {
+    let Some(first) = shares.first() else {
+        return (0.0, 0);
+    };
+    let mut normal = first.normal.clone();
+    let mut rhs = first.rhs.clone();
+    for s in &shares[1..] {
+        normal += &s.normal;
+        rhs += &s.rhs;
+    }
+    let eig = normal.symmetric_eigen();
+    let largest = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
+    if largest <= 0.0 {
+        return (0.0, 0);
+    }
+    let mut statistic = 0.0;
+    let mut rank = 0;
+    for (i, &l) in eig.eigenvalues.iter().enumerate() {
+        if l > 1e-9 * largest {
+            let c = eig.eigenvectors.column(i).dot(&rhs);
+            statistic += c * c / l;
+            rank += 1;
+        }
+    }
+    (statistic / (noise_px * noise_px), rank)
+}
+
+/// The patch decision for one candidate with share `own` and its neighbours' `others`:
+/// moving when (1) the whole patch shows a common rigid motion, `Λ ≥ χ²_{1−α}(rank)`
+/// ([`patch_statistic`]), and (2) its own track leans toward the motion the *others* show,
+/// `m̂ = N₋⁺ b₋`: its evidence along it ([`follows`]) is positive. (2) keeps most fixed
+/// points next to a moving patch fixed (their evidence along m̂ is noise around 0, while that of
+/// a point moving with the patch is about `√(m̂ᵀ N_own m̂) / σ`). Measured against
+/// alternatives (a positive drop of the residual sum, or evidence above 1-3): docs/method/rayspace.md.
+pub fn moves_with_patch(own: &RigidShare, others: &[&RigidShare], noise_px: f64, z: f64) -> bool {
+    let mut all = Vec::with_capacity(others.len() + 1);
+    all.push(own);
+    all.extend_from_slice(others);
+    let (statistic, rank) = patch_statistic(&all, noise_px);
+    if rank == 0 || statistic < chi2_quantile(rank as f64, z) {
+        return false;
+    }
+    if others.is_empty() {
+        return true;
+    }
+    follows(own, others, noise_px) > 0.0
+}
+
+/// How strongly the track of `own` follows the common motion of `others`: the motion
+/// `m̂ = N₋⁺ b₋` is estimated from the others alone, and the statistic is own's evidence along
+/// it, `m̂ᵀ b_own / (σ √(m̂ᵀ N_own m̂))`, standard normal when own is fixed (its noise is
+/// independent of m̂), about `√(m̂ᵀ N_own m̂) / σ` when it moves with the others. 0 when
+/// the motion does not reach own's track.
+pub fn follows(own: &RigidShare, others: &[&RigidShare], noise_px: f64) -> f64 {
+    let Some(first) = others.first() else {
+        return 0.0;
+    };
+    let mut normal = first.normal.clone();
+    let mut rhs = first.rhs.clone();
+    for s in &others[1..] {
+        normal += &s.normal;
+        rhs += &s.rhs;
+    }
+    let motion = pseudo_solve(&normal, &rhs);
+    let sensitivity = (&own.normal * &motion).dot(&motion);
+    if sensitivity <= 0.0 {
+        return 0.0;
+    }
+    motion.dot(&own.rhs) / (noise_px * sensitivity.sqrt())
+}
+
+/// `N⁺ b` for a symmetric positive semi-definite N (eigenvalues below 10⁻⁹ of the largest
+/// dropped).
+fn pseudo_solve(normal: &DMatrix<f64>, rhs: &DVector<f64>) -> DVector<f64> {
+    let eig = normal.clone().symmetric_eigen();
+    let largest = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
+    let mut out = DVector::zeros(rhs.len());
+    if largest <= 0.0 {
+        return out;
+    }
+    for (i, &l) in eig.eigenvalues.iter().enumerate() {
+        if l > 1e-9 * largest {
+            let v = eig.eigenvectors.column(i);
+            out += v * (v.dot(rhs) / l);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,8 +3,8 @@
 //! Tolerances: the σ = 0 bounds come from the issue (≤ 1e-6 units; precision and recall
 //! ≥ 0.99 once γs and σ are set for noise-free data); the default-σ bounds are the issue's
 //! 0.01 units for the main body and, for the classification, floors a little under what the
-//! method reaches (see docs/method/rayspace.md for the measured figures and why precision
-//! cannot reach 0.99 at σ = 0.5 px).
+//! method reaches on seed 1 (NMC 0.983 / 0.996, fly-by 0.994 / 0.988; sim seeds 1-5 give
+//! 0.983-0.994 precision and 0.983-1.000 recall, see docs/method/rayspace.md).
 
 use asfm_rayspace::{Input, Params, RaySpaceMetrics, run, stage_metrics};
 use asfm_sim::Route;
@@ -88,7 +88,7 @@ fn nmc_default_noise_main_body_within_a_hundredth() {
         m.stationary_recall.unwrap(),
     );
     assert!(r >= 0.99, "NMC σ = 0.5: recall {r}");
-    assert!(p >= 0.92, "NMC σ = 0.5: precision {p}");
+    assert!(p >= 0.975, "NMC σ = 0.5: precision {p}");
     // Stationary points: every estimate is the static position.
     for pr in rs.points.iter().filter(|p| p.stationary) {
         let s0 = pr.static_position.unwrap();
@@ -104,9 +104,27 @@ fn flyby_default_noise_recall_and_precision() {
         m.stationary_precision.unwrap(),
         m.stationary_recall.unwrap(),
     );
-    assert!(r >= 0.99, "fly-by σ = 0.5: recall {r}");
-    assert!(p >= 0.92, "fly-by σ = 0.5: precision {p}");
+    assert!(r >= 0.98, "fly-by σ = 0.5: recall {r}");
+    assert!(p >= 0.985, "fly-by σ = 0.5: precision {p}");
     assert!(m.static_point_error_median.unwrap() <= 0.01);
+}
+
+#[test]
+fn the_patch_test_removes_moving_points_that_mimic_fixed_ones() {
+    // Without it (stage version 2) the NMC's precision was 0.938 at recall 0.993: arm-base
+    // points whose tracks each fit a fixed point. Jointly with their 3D neighbours they show
+    // the arm's motion; the main body's points do not.
+    let s = scene(Route::Nmc, 0.5);
+    let (_, with) = rayspace(&s, &Params::default());
+    let without_params = Params {
+        patch_test: false,
+        ..Params::default()
+    };
+    let (_, without) = rayspace(&s, &without_params);
+    let gain = with.stationary_precision.unwrap() - without.stationary_precision.unwrap();
+    assert!(gain >= 0.02, "precision gain {gain}");
+    let loss = without.stationary_recall.unwrap() - with.stationary_recall.unwrap();
+    assert!(loss <= 0.005, "recall loss {loss}");
 }
 
 #[test]
@@ -116,6 +134,8 @@ fn the_seed_literal_epipolar_test_cannot_separate_at_default_noise() {
     let s = scene(Route::Nmc, 0.5);
     let params = Params {
         stationary_test: asfm_rayspace::StationaryTest::Epipolar,
+        patch_test: false,
+        neighbour_check: false,
         ..Params::default()
     };
     let (_, m) = rayspace(&s, &params);
