@@ -76,7 +76,7 @@ use pairwise::{BicScores, EdgeData, PrismaticFit, RevoluteFit};
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// The artifacts articulate reads.
 #[derive(Debug, Clone, Copy)]
@@ -152,10 +152,10 @@ pub struct Params {
     /// within 20° of one).
     pub restart_axes: usize,
     /// Hinge starts kept per start shape after ranking (axes at least 30° apart), ≥ 1.
-    /// Default 3.
+    /// Default 2.
     pub restart_per_start: usize,
     /// LM iterations of each start (the pairwise one and the kept hinge starts) with the
-    /// parent held, before the whole model's LM, ≥ 1. Default 20.
+    /// parent held, before the whole model's LM, ≥ 1. Default 10.
     pub restart_iterations: u64,
 }
 
@@ -180,8 +180,8 @@ impl Default for Params {
             hinge_restarts: true,
             restart_rms_ratio: 1.3,
             restart_axes: 60,
-            restart_per_start: 3,
-            restart_iterations: 20,
+            restart_per_start: 2,
+            restart_iterations: 10,
         }
     }
 }

@@ -3,7 +3,7 @@
 //! decision) and each model part's rotation error against the truth part most of its points
 //! belong to.
 //!
-//! `cargo run --release -p asfm-pipeline --example articulate_report -- RUN_DIR [--edges N]`
+//! `cargo run --release -p asfm-pipeline --example articulate_report -- RUN_DIR [--edges N] [--no-restarts]`
 use asfm_types::{GroundTruth, KinematicChain, Merged, NoProgress, Observations};
 
 fn main() -> anyhow::Result<()> {
@@ -31,8 +31,12 @@ fn main() -> anyhow::Result<()> {
         chain: &chain,
     };
     let t0 = std::time::Instant::now();
-    let (model, report) =
-        asfm_articulate::run_with_report(&input, &asfm_articulate::Params::default(), &NoProgress)?;
+    // `--no-restarts` turns articulate's hinge restarts off.
+    let params = asfm_articulate::Params {
+        hinge_restarts: !args.iter().any(|a| a == "--no-restarts"),
+        ..asfm_articulate::Params::default()
+    };
+    let (model, report) = asfm_articulate::run_with_report(&input, &params, &NoProgress)?;
     println!("articulate: {:.2} s", t0.elapsed().as_secs_f64());
     println!(
         "pairwise model rms {:.3} px; IJA steps {:?} px in {:?} iterations; model {:.3} px",
