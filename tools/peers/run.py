@@ -85,6 +85,10 @@ def task_svd(data, runs, info):
 # 2. spectral clustering
 
 
+# scikit-learn seeds for the "is the k-means partition fixed by the data" check
+SELF_SEEDS = 8
+
+
 def task_spectral(data, runs, info):
     """The segment stage's spectral step on its largest affinity component, three ways:
 
@@ -162,15 +166,40 @@ def task_spectral(data, runs, info):
                 ok=ari >= 0.99, target=0.2))
         t_own, km_own = median_time(runs, lambda: KMeans(n_clusters=k, n_init=restarts, tol=0.0,
                                                            max_iter=max_iter, random_state=0).fit(e))
-        km_other = KMeans(n_clusters=k, n_init=restarts, tol=0.0, max_iter=max_iter, random_state=1).fit(e)
-        ari_own = adjusted_rand_score(labels_asfm, km_own.labels_)
+        # Is the partition fixed by the data? scikit-learn against itself over seeds (each run
+        # its best of n_init restarts): if two of its own runs disagree as much as asfm and
+        # scikit-learn do, an ARI across implementations with different starts measures the
+        # k-means draw, not the implementations; the same-starts row is then the comparison
+        # of the same work.
+        seeds = list(range(SELF_SEEDS))
+        own_runs = [km_own] + [KMeans(n_clusters=k, n_init=restarts, tol=0.0, max_iter=max_iter,
+                                      random_state=sd).fit(e) for sd in seeds[1:]]
+        self_ari = [adjusted_rand_score(own_runs[i].labels_, own_runs[j].labels_)
+                    for i in range(len(own_runs)) for j in range(i + 1, len(own_runs))]
+        cross_ari = [adjusted_rand_score(labels_asfm, r.labels_) for r in own_runs]
+        inertias = [r.inertia_ for r in own_runs]
+        ari_own = cross_ari[0]
+        determined = min(self_ari) >= 0.99
+        if determined:
+            agreement = (f"ARI {ari_own:.3f}; inertia asfm {inertia_asfm:.4f} vs sklearn "
+                         f"{km_own.inertia_:.4f}; sklearn vs itself over {len(own_runs)} seeds: "
+                         f"ARI ≥ {min(self_ari):.3f}")
+            ok = ari_own >= 0.99
+        else:
+            agreement = (f"not fixed by the data: sklearn vs itself over {len(own_runs)} seeds "
+                         f"ARI {min(self_ari):.3f}–{max(self_ari):.3f} (median "
+                         f"{np.median(self_ari):.3f}; inertias {min(inertias):.2f}–{max(inertias):.2f}); "
+                         f"asfm vs those runs ARI {min(cross_ari):.3f}–{max(cross_ari):.3f} (median "
+                         f"{np.median(cross_ari):.3f}), inertia asfm {inertia_asfm:.4f}; "
+                         f"the same work is compared from the same starts (row above)")
+            # asfm's draw agrees with scikit-learn's as well as scikit-learn's draws agree
+            # with each other.
+            ok = np.median(cross_ari) >= min(self_ari)
         out.append(dict(
             peer=f"spectral_embedding (ARPACK) + NJW rows + KMeans (its own k-means++, n_init={restarts})",
             peer_s=t_emb + t_own, asfm_s=asfm_s, size=size,
             what="the stage's split (own starts on each side)",
-            agreement=(f"ARI {ari_own:.3f}; inertia asfm {inertia_asfm:.4f} vs sklearn {km_own.inertia_:.4f};"
-                       f" sklearn vs itself with another seed: ARI {adjusted_rand_score(km_own.labels_, km_other.labels_):.3f}"),
-            ok=ari_own >= 0.99, target=0.2))
+            agreement=agreement, ok=ok, target=0.2))
 
         def reference():
             return SpectralClustering(n_clusters=k, affinity="precomputed", assign_labels="kmeans",

@@ -15,8 +15,17 @@
 //! - restarts in parallel (rayon), each with its own ChaCha8 stream from `(seed, restart)`,
 //!   the lowest inertia kept (the first on ties), so the result does not depend on the
 //!   thread count.
+//!
+//! The products are `X Cᵀ` (points × centres, one contiguous column per centre), so that the
+//! arg-min runs over all points at once, centre by centre, and the k-means++ potentials are
+//! summed in four fixed lanes; each restart runs under `pulp`'s run-time dispatch, which
+//! compiles those loops for the processor's vector unit. The order of every comparison and
+//! sum is fixed, so the labels are the same on any processor (and the same as before this
+//! layout, bit for bit, on the default scene). Measured, and not kept: Hamerly's bounds in
+//! Lloyd and triangle-inequality pruning in k-means++ (exact, but at d = k ≈ 20 the
+//! per-point bookkeeping costs as much as the matrix products it saves).
 
-use faer::{Mat, MatRef, Par};
+use faer::{MatRef, Par};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -46,7 +55,7 @@ pub(crate) struct Rows<'a> {
 }
 
 impl Rows<'_> {
-    #[inline]
+    #[inline(always)]
     fn row(&self, i: usize) -> &[f64] {
         &self.data[i * self.d..(i + 1) * self.d]
     }
@@ -58,13 +67,13 @@ impl Rows<'_> {
             .collect()
     }
 
-    /// `Xᵀ` as a d × n matrix.
-    fn transposed(&self) -> MatRef<'_, f64> {
-        MatRef::from_column_major_slice(self.data, self.d, self.n)
+    /// `X` as an n × d matrix.
+    fn matrix(&self) -> MatRef<'_, f64> {
+        MatRef::from_row_major_slice(self.data, self.n, self.d)
     }
 }
 
-#[inline]
+#[inline(always)]
 fn dist_sq(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
@@ -81,11 +90,38 @@ pub(crate) fn kmeans_runs(
     (0..restarts.max(1))
         .into_par_iter()
         .map(|r| {
-            let mut rng = ChaCha8Rng::seed_from_u64(restart_seed(seed, r));
-            let starts = plus_plus(x, &row_sq, k, &mut rng);
-            lloyd(x, &row_sq, &starts, max_iterations)
+            pulp::Arch::new().dispatch(Restart {
+                x,
+                row_sq: &row_sq,
+                k,
+                max_iterations,
+                seed: restart_seed(seed, r),
+            })
         })
         .collect()
+}
+
+/// One restart (k-means++, then Lloyd) as a [`pulp::WithSimd`]: its element-wise loops are
+/// compiled for the processor's vector instructions, chosen at run time. Every loop keeps its
+/// order of operations (the arg-min runs over the centres in order for each point, the sums
+/// run in fixed lanes), so the result is the same on every instruction set.
+struct Restart<'a> {
+    x: Rows<'a>,
+    row_sq: &'a [f64],
+    k: usize,
+    max_iterations: usize,
+    seed: u64,
+}
+
+impl pulp::WithSimd for Restart<'_> {
+    type Output = Run;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Run {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let starts = plus_plus(self.x, self.row_sq, self.k, &mut rng);
+        lloyd(self.x, self.row_sq, &starts, self.max_iterations)
+    }
 }
 
 /// The run of lowest inertia (the first on ties).
@@ -96,6 +132,7 @@ pub(crate) fn best(runs: Vec<Run>) -> Option<Run> {
 
 /// Greedy k-means++: the rows picked as the `k` first centres. The squared distances to the
 /// candidates come from one matrix product per centre (`‖x‖² + ‖c‖² − 2 x·c`, as in Lloyd).
+#[inline(always)]
 fn plus_plus(x: Rows<'_>, row_sq: &[f64], k: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
     let (n, d) = (x.n, x.d);
     let trials = 2 + (k as f64).ln().floor() as usize;
@@ -105,7 +142,8 @@ fn plus_plus(x: Rows<'_>, row_sq: &[f64], k: usize, rng: &mut ChaCha8Rng) -> Vec
     let mut cumulative = vec![0.0; n];
     let mut candidates = vec![0usize; trials];
     let mut centres = vec![0.0f64; trials * d];
-    let mut cross = Mat::<f64>::zeros(trials, n);
+    // n × trials, column-major: the cross products of all rows with one candidate in a column.
+    let mut cross = vec![0.0f64; n * trials];
     while starts.len() < k {
         let mut acc = 0.0;
         for (c, d) in cumulative.iter_mut().zip(&closest) {
@@ -119,23 +157,17 @@ fn plus_plus(x: Rows<'_>, row_sq: &[f64], k: usize, rng: &mut ChaCha8Rng) -> Vec
             centres[t * d..(t + 1) * d].copy_from_slice(x.row(*cand));
         }
         faer::linalg::matmul::matmul(
-            cross.as_mut(),
+            faer::MatMut::from_column_major_slice_mut(&mut cross, n, trials),
             faer::Accum::Replace,
-            MatRef::from_row_major_slice(&centres, trials, d),
-            x.transposed(),
+            x.matrix(),
+            MatRef::from_column_major_slice(&centres, d, trials),
             1.0,
             Par::Seq,
         );
         let mut best: Option<(f64, usize)> = None;
         for (t, &cand) in candidates.iter().enumerate() {
-            let c_sq = row_sq[cand];
-            let pot: f64 = (0..n)
-                .map(|i| {
-                    (row_sq[i] + c_sq - 2.0 * cross[(t, i)])
-                        .max(0.0)
-                        .min(closest[i])
-                })
-                .sum();
+            let col = &cross[t * n..(t + 1) * n];
+            let pot = candidate_potential(row_sq, col, &closest, row_sq[cand]);
             if best.is_none_or(|(p, _)| pot < p) {
                 best = Some((pot, t));
             }
@@ -143,51 +175,85 @@ fn plus_plus(x: Rows<'_>, row_sq: &[f64], k: usize, rng: &mut ChaCha8Rng) -> Vec
         let Some((_, t)) = best else { break };
         let cand = candidates[t];
         let c_sq = row_sq[cand];
-        for (i, cl) in closest.iter_mut().enumerate() {
-            *cl = (row_sq[i] + c_sq - 2.0 * cross[(t, i)]).max(0.0).min(*cl);
+        let col = &cross[t * n..(t + 1) * n];
+        for ((cl, r), x) in closest.iter_mut().zip(row_sq).zip(col) {
+            *cl = (r + c_sq - 2.0 * x).max(0.0).min(*cl);
         }
         starts.push(cand);
     }
     starts
 }
 
+/// `Σ_i min(closest_i, ‖x_i − c‖²)` with `‖x_i − c‖² = ‖x_i‖² + ‖c‖² − 2 x_i·c` (clamped at 0),
+/// summed in four interleaved lanes `(s₀ + s₁) + (s₂ + s₃)` and then the tail: a fixed order
+/// that does not wait on one chain of additions.
+#[inline(always)]
+fn candidate_potential(row_sq: &[f64], cross: &[f64], closest: &[f64], c_sq: f64) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (r4, x4, c4) = (
+        row_sq.chunks_exact(4),
+        cross.chunks_exact(4),
+        closest.chunks_exact(4),
+    );
+    let tail: f64 = r4
+        .remainder()
+        .iter()
+        .zip(x4.remainder())
+        .zip(c4.remainder())
+        .map(|((r, x), cl)| (r + c_sq - 2.0 * x).max(0.0).min(*cl))
+        .sum();
+    for ((r, x), cl) in r4.zip(x4).zip(c4) {
+        for l in 0..4 {
+            acc[l] += (r[l] + c_sq - 2.0 * x[l]).max(0.0).min(cl[l]);
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// Lloyd iterations from the centres `x[starts]`.
+#[inline(always)]
 fn lloyd(x: Rows<'_>, row_sq: &[f64], starts: &[usize], max_iterations: usize) -> Run {
     let (n, d, k) = (x.n, x.d, starts.len());
     let mut centres: Vec<f64> = starts.iter().flat_map(|&s| x.row(s).to_vec()).collect();
     let mut labels = vec![usize::MAX; n];
     let mut dist = vec![0.0f64; n];
-    let mut cross = Mat::<f64>::zeros(k, n);
+    // n × k, column-major: the cross products of all rows with one centre in a column.
+    let mut cross = vec![0.0f64; n * k];
+    let mut best = vec![0usize; n];
     let mut centre_sq = vec![0.0f64; k];
     let mut count = vec![0usize; k];
     let mut iterations = 0;
     loop {
-        // E-step: cross = C Xᵀ, d²(i, c) = ‖x_i‖² + ‖c‖² − 2 x_i·c.
+        // E-step: cross = X Cᵀ, d²(i, c) = ‖x_i‖² + ‖c‖² − 2 x_i·c; per point the first
+        // centre of the smallest distance (the centres in order, strict comparison), run over
+        // all points at once, centre by centre.
         for (c, sq) in centre_sq.iter_mut().enumerate() {
             *sq = centres[c * d..(c + 1) * d].iter().map(|v| v * v).sum();
         }
         faer::linalg::matmul::matmul(
-            cross.as_mut(),
+            faer::MatMut::from_column_major_slice_mut(&mut cross, n, k),
             faer::Accum::Replace,
-            MatRef::from_row_major_slice(&centres, k, d),
-            x.transposed(),
+            x.matrix(),
+            MatRef::from_column_major_slice(&centres, d, k),
             1.0,
             Par::Seq,
         );
+        dist.fill(f64::INFINITY);
+        best.fill(0);
+        for (c, &sq) in centre_sq.iter().enumerate() {
+            let col = &cross[c * n..(c + 1) * n];
+            for ((bd, b), &xc) in dist.iter_mut().zip(best.iter_mut()).zip(col) {
+                let v = sq - 2.0 * xc;
+                let closer = v < *bd;
+                *bd = if closer { v } else { *bd };
+                *b = if closer { c } else { *b };
+            }
+        }
         let mut changed = false;
         for i in 0..n {
-            let col = cross.col(i);
-            let (mut best, mut best_d) = (0usize, f64::INFINITY);
-            for (c, sq) in centre_sq.iter().enumerate() {
-                let v = sq - 2.0 * col[c];
-                if v < best_d {
-                    best_d = v;
-                    best = c;
-                }
-            }
-            dist[i] = (best_d + row_sq[i]).max(0.0);
-            if labels[i] != best {
-                labels[i] = best;
+            dist[i] = (dist[i] + row_sq[i]).max(0.0);
+            if labels[i] != best[i] {
+                labels[i] = best[i];
                 changed = true;
             }
         }

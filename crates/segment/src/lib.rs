@@ -82,6 +82,7 @@
 #![deny(missing_docs)]
 
 mod affinity;
+mod block;
 mod graph;
 mod kmeans;
 mod lsa;
@@ -95,8 +96,9 @@ use rayon::prelude::*;
 use spectral::Split;
 
 /// Bump when the output changes for the same input (2: filtered Lanczos and our own k-means
-/// replace the subspace iteration and linfa's k-means).
-pub const STAGE_VERSION: u32 = 2;
+/// replace the subspace iteration and linfa's k-means; 3: the fallback when Lanczos does not
+/// converge is the block Chebyshev subspace iteration of `block.rs`).
+pub const STAGE_VERSION: u32 = 3;
 
 /// The artifacts the segment stage reads.
 #[derive(Debug, Clone, Copy)]

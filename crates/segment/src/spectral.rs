@@ -11,10 +11,11 @@
 //! pairs' residuals `β_m |s_{m,i}|` are small, checked with an O(m²) QL sweep of the
 //! tridiagonal; the Ritz vectors come from faer's dense self-adjoint eigensolver on `T_m`,
 //! and are accepted when their true residuals `‖M x − θ x‖` are below 1e-8. If that does not
-//! converge within its basis cap, Chebyshev-filtered subspace iteration on `A = I + M` (Zhou
-//! & Saad 2007) takes over; small components use the dense solver on `L`. (faer's Krylov-Schur `partial_self_adjoint_eigen` hung on these
-//! graphs: its re-orthogonalization loop never ends when the Krylov space becomes invariant;
-//! our Lanczos continues from a fresh random vector then.) Everything runs sequentially
+//! converge within its basis cap, the block Chebyshev-filtered subspace iteration of
+//! `block.rs` (Zhou & Saad 2007) takes over; small components use the dense solver on
+//! `L`. (faer's Krylov-Schur `partial_self_adjoint_eigen` hung on these graphs: its
+//! re-orthogonalization loop never ends when the Krylov space becomes invariant; our Lanczos
+//! continues from a fresh random vector then.) Everything runs sequentially
 //! (`Par::Seq`) or per-column/per-restart on rayon with fixed reductions, so the result does
 //! not depend on the rayon thread count.
 //!
@@ -24,6 +25,7 @@
 //! noisy data do not have.
 
 use crate::Error;
+use crate::block;
 use crate::graph::Graph;
 use crate::kmeans;
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -61,8 +63,14 @@ pub(crate) fn smallest_eigen(
         if let Some(found) = lanczos_largest(&op, nev, seed)? {
             return Ok(found);
         }
-        if let Some(found) = filtered_subspace_iteration(graph, &inv_sqrt_degree, nev, seed)? {
-            return Ok(found);
+        let block_op = block::BlockOperator {
+            row_ptr: op.row_ptr,
+            cols: op.cols,
+            scaled: &op.scaled,
+        };
+        if let Some((theta, vecs)) = block::largest(&block_op, nev, seed, 1e-8)? {
+            let lambdas = theta.iter().map(|t| (1.0 - t).max(0.0)).collect();
+            return Ok((lambdas, vecs));
         }
         // Not converged: fall back to the dense solver below while it is affordable.
         if n > 4 * dense_max.max(1000) {
@@ -431,153 +439,6 @@ fn tridiagonal_eigen_bottom(diag: &[f64], off: &[f64]) -> Option<(Vec<f64>, Vec<
     ))
 }
 
-/// `out = A x` for `A = I + D^{-1/2} W D^{-1/2}`, column by column (in parallel; every entry is
-/// the same sum in the same order on any thread count).
-fn apply_shifted(graph: &Graph, inv_sqrt_degree: &[f64], x: MatRef<'_, f64>) -> Mat<f64> {
-    use rayon::prelude::*;
-    let n = graph.nodes();
-    let cols: Vec<Vec<f64>> = (0..x.ncols())
-        .into_par_iter()
-        .map(|c| {
-            (0..n)
-                .map(|i| {
-                    let (nb, w) = graph.row(i);
-                    let mut acc = 0.0;
-                    for (j, wij) in nb.iter().zip(w) {
-                        acc += wij * inv_sqrt_degree[*j] * x[(*j, c)];
-                    }
-                    x[(i, c)] + inv_sqrt_degree[i] * acc
-                })
-                .collect()
-        })
-        .collect();
-    Mat::from_fn(n, x.ncols(), |i, c| cols[c][i])
-}
-
-/// `lhsᵀ rhs`, sequentially.
-fn gram(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
-    let mut out = Mat::<f64>::zeros(lhs.ncols(), rhs.ncols());
-    faer::linalg::matmul::matmul(
-        out.as_mut(),
-        faer::Accum::Replace,
-        lhs.transpose(),
-        rhs,
-        1.0,
-        Par::Seq,
-    );
-    out
-}
-
-/// `lhs rhs`, sequentially.
-fn product(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
-    let mut out = Mat::<f64>::zeros(lhs.nrows(), rhs.ncols());
-    faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, lhs, rhs, 1.0, Par::Seq);
-    out
-}
-
-/// Orthonormalizes the columns in place (modified Gram-Schmidt, two passes); a column that
-/// vanishes is replaced by a fixed pseudo-random one and orthonormalized again.
-fn orthonormalize(x: &mut Mat<f64>, rng: &mut ChaCha8Rng) {
-    let (n, b) = (x.nrows(), x.ncols());
-    for j in 0..b {
-        for attempt in 0..3 {
-            for _ in 0..2 {
-                for i in 0..j {
-                    let dot: f64 = (0..n).map(|r| x[(r, i)] * x[(r, j)]).sum();
-                    for r in 0..n {
-                        let v = x[(r, i)];
-                        x[(r, j)] -= dot * v;
-                    }
-                }
-            }
-            let norm = (0..n).map(|r| x[(r, j)] * x[(r, j)]).sum::<f64>().sqrt();
-            if norm > 1e-10 || attempt == 2 {
-                let inv = if norm > 0.0 { 1.0 / norm } else { 0.0 };
-                for r in 0..n {
-                    x[(r, j)] *= inv;
-                }
-                break;
-            }
-            for r in 0..n {
-                x[(r, j)] = rng.random::<f64>() - 0.5;
-            }
-        }
-    }
-}
-
-/// The `nev` largest eigenpairs of `A = I + D^{-1/2} W D^{-1/2}` by Chebyshev-filtered
-/// subspace iteration with Rayleigh-Ritz, returned as the smallest of `L = 2I − A`
-/// (ascending). `None` when it does not converge to a residual of 1e-8 in 400 rounds.
-fn filtered_subspace_iteration(
-    graph: &Graph,
-    inv_sqrt_degree: &[f64],
-    nev: usize,
-    seed: u64,
-) -> Result<Option<Eigenpairs>, Error> {
-    const DEGREE: usize = 8;
-    const ROUNDS: usize = 400;
-    const TOL: f64 = 1e-6;
-    let n = graph.nodes();
-    let b = (nev + nev.max(8)).min(n);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut x = Mat::<f64>::from_fn(n, b, |_, _| rng.random::<f64>() - 0.5);
-    orthonormalize(&mut x, &mut rng);
-    for _ in 0..ROUNDS {
-        // Rayleigh-Ritz on span(X).
-        let ax = apply_shifted(graph, inv_sqrt_degree, x.as_ref());
-        let mut h = gram(x.as_ref(), ax.as_ref());
-        for i in 0..b {
-            for j in 0..i {
-                let s = 0.5 * (h[(i, j)] + h[(j, i)]);
-                h[(i, j)] = s;
-                h[(j, i)] = s;
-            }
-        }
-        let (vals, q) = dense_symmetric_eigen(h.as_ref())?;
-        // Descending Ritz values μ and vectors.
-        let q = Mat::<f64>::from_fn(b, b, |i, j| q[(i, b - 1 - j)]);
-        let mu: Vec<f64> = (0..b).map(|j| vals[b - 1 - j]).collect();
-        x = product(x.as_ref(), q.as_ref());
-        let ax = product(ax.as_ref(), q.as_ref());
-        let residual = (0..nev)
-            .map(|j| {
-                (0..n)
-                    .map(|r| (ax[(r, j)] - mu[j] * x[(r, j)]).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .fold(0.0, f64::max);
-        if residual <= TOL {
-            let lambdas = mu[..nev].iter().map(|m| (2.0 - m).max(0.0)).collect();
-            return Ok(Some((lambdas, x.subcols(0, nev).to_owned())));
-        }
-        // Chebyshev filter damping [0, μ_b] (A ⪰ 0), amplifying the wanted top of the spectrum.
-        let cut = mu[b - 1].max(1e-3);
-        let (c, e) = (0.5 * cut, 0.5 * cut);
-        let mut y_prev = x.clone();
-        let mut y = apply_shifted(graph, inv_sqrt_degree, x.as_ref());
-        for r in 0..n {
-            for j in 0..b {
-                y[(r, j)] = (y[(r, j)] - c * x[(r, j)]) / e;
-            }
-        }
-        for _ in 2..=DEGREE {
-            let ay = apply_shifted(graph, inv_sqrt_degree, y.as_ref());
-            let mut y_next = Mat::<f64>::zeros(n, b);
-            for r in 0..n {
-                for j in 0..b {
-                    y_next[(r, j)] = 2.0 * (ay[(r, j)] - c * y[(r, j)]) / e - y_prev[(r, j)];
-                }
-            }
-            y_prev = y;
-            y = y_next;
-        }
-        x = y;
-        orthonormalize(&mut x, &mut rng);
-    }
-    Ok(None)
-}
-
 /// All eigenvalues (ascending) and eigenvectors of a symmetric matrix, sequentially.
 pub(crate) fn dense_symmetric_eigen(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>), Error> {
     use faer::linalg::evd::{ComputeEigenvectors, self_adjoint_evd, self_adjoint_evd_scratch};
@@ -930,6 +791,20 @@ mod tests {
                 bottom[i]
             );
         }
+    }
+
+    /// `lhsᵀ rhs`.
+    fn gram(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
+        let mut out = Mat::<f64>::zeros(lhs.ncols(), rhs.ncols());
+        faer::linalg::matmul::matmul(
+            out.as_mut(),
+            faer::Accum::Replace,
+            lhs.transpose(),
+            rhs,
+            1.0,
+            Par::Seq,
+        );
+        out
     }
 
     /// A noisy ring of `groups` clusters: a connected graph without symmetries.

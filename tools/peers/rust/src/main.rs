@@ -120,22 +120,37 @@ fn process_cpu_s() -> f64 {
 }
 
 /// Runs `f` once to warm up, then `runs` times; the median time in seconds (wall, or CPU with
-/// `PEERS_CLOCK=cpu`) and the last result.
+/// `PEERS_CLOCK=cpu`) and the last result. The process CPU time of `/proc/self/task/*/schedstat`
+/// advances in scheduler ticks on some kernels (4 ms on the benchmark VM), so with the CPU
+/// clock every timed run calls `f` as often as fits in [`CPU_BATCH_S`] by the warm-up's wall
+/// time and reports the time per call.
 fn time_median<T>(runs: usize, mut f: impl FnMut() -> Result<T>) -> Result<(f64, T)> {
     let cpu = cpu_clock();
+    let warm = Instant::now();
     let mut last = f()?;
+    let warm_s = warm.elapsed().as_secs_f64();
+    let batch = if cpu {
+        ((CPU_BATCH_S / warm_s.max(1e-6)).ceil() as usize).clamp(1, 1000)
+    } else {
+        1
+    };
     let mut times = Vec::with_capacity(runs);
     for _ in 0..runs {
         let (t, c) = (Instant::now(), process_cpu_s());
-        last = f()?;
+        for _ in 0..batch {
+            last = f()?;
+        }
         times.push(if cpu {
-            process_cpu_s() - c
+            (process_cpu_s() - c) / batch as f64
         } else {
             t.elapsed().as_secs_f64()
         });
     }
     Ok((median(times), last))
 }
+
+/// The least CPU time of one timed run with `PEERS_CLOCK=cpu`, seconds (see [`time_median`]).
+const CPU_BATCH_S: f64 = 0.2;
 
 /// The adjusted Rand index of two labelings of the same items (1 = the same partition).
 fn adjusted_rand_index(a: &[usize], b: &[usize]) -> f64 {
