@@ -288,15 +288,7 @@ impl<'a> Model<'a> {
                 let mut s = 0.0;
                 let mut n = 0;
                 for &(k, i) in &self.points[range.clone()] {
-                    let x = &st.shapes[k][i];
-                    for &(f, uv) in &self.parts[k].sightings[i] {
-                        let p_w = poses[f][k] * x;
-                        s += match self.project(f, &p_w, uv) {
-                            Some((r, _)) => r.norm_squared(),
-                            None => 2.0 * BEHIND_PX * BEHIND_PX,
-                        };
-                        n += 1;
-                    }
+                    self.add_point_reprojection(&poses, st, k, i, &mut s, &mut n);
                 }
                 (s, n)
             })
@@ -314,25 +306,33 @@ impl<'a> Model<'a> {
         }
         let poses = self.poses(st);
         for (i, track) in self.parts[k].sightings.iter().enumerate() {
-            if track.len() < 2 {
-                continue;
-            }
-            let x = &st.shapes[k][i];
-            for &(f, uv) in track {
-                let p_w = poses[f][k] * x;
-                s += match self.project(f, &p_w, uv) {
-                    Some((r, _)) => r.norm_squared(),
-                    None => 2.0 * BEHIND_PX * BEHIND_PX,
-                };
-                n += 1;
+            if track.len() >= 2 {
+                self.add_point_reprojection(&poses, st, k, i, &mut s, &mut n);
             }
         }
         (s, n)
     }
 
-    /// Projection residual of a world point at frame f (`None` behind the camera).
-    pub fn residual(&self, f: usize, p_w: &P3, uv: [f64; 2]) -> Option<Vector2<f64>> {
-        self.project(f, p_w, uv).map(|(r, _)| r)
+    /// Adds the squared reprojection residuals of point i of part k to `s` and its number of
+    /// sightings to `n` (a sighting behind its camera costs `BEHIND_PX` per coordinate).
+    fn add_point_reprojection(
+        &self,
+        poses: &[Vec<Iso3>],
+        st: &ModelState,
+        k: usize,
+        i: usize,
+        s: &mut f64,
+        n: &mut usize,
+    ) {
+        let x = &st.shapes[k][i];
+        for &(f, uv) in &self.parts[k].sightings[i] {
+            let p_w = poses[f][k] * x;
+            *s += match self.project(f, &p_w, uv) {
+                Some((r, _)) => r.norm_squared(),
+                None => 2.0 * BEHIND_PX * BEHIND_PX,
+            };
+            *n += 1;
+        }
     }
 
     fn smooth_weight(&self, k: usize) -> f64 {
