@@ -28,6 +28,11 @@
 //!    with analytic Jacobians and a Schur complement over the points, see [`ija`] and [`lm`].
 //!
 //! **Our choices** (see `docs/method/articulate.md`):
+//! - hinge restarts ([`restart`]): each IJA step first refines its new revolute part with the
+//!   parent's motion held; when the part still fits badly (its rigid motion was the
+//!   depth-reversed twin the fly-by allows), starts built from the parent's motion, the child's
+//!   placement at one frame (or its depth mirror), an axis grid and per-frame angle searches
+//!   replace the pairwise start;
 //! - eq. 20's `λb (‖J_p‖ + ‖J_c‖)` is a ridge `λb (‖J_p‖² + ‖J_c‖²)` with `λb` =
 //!   [`Params::location_ridge`] × common frames, so it stays linear;
 //! - angles are parametrized in every frame; frames where a part is unseen only feel the
