@@ -157,11 +157,13 @@ impl Store {
     }
 }
 
-/// The cache key of a stage: blake3 over its name, version, canonical params and the payload
+/// The cache key of a stage: blake3 over its name, version, the versions of the other stages'
+/// code it calls (`called`: merge runs rigid's optimizer), canonical params and the payload
 /// digests of its inputs (in a fixed order), and the oracle flag.
 pub fn cache_key(
     stage: StageName,
     version: u32,
+    called: &[(StageName, u32)],
     params_json: &[u8],
     inputs: &[(String, Digest)],
     oracle: bool,
@@ -171,6 +173,11 @@ pub fn cache_key(
     h.update(stage.as_str().as_bytes());
     h.update(&[0]);
     h.update(&version.to_le_bytes());
+    for (other, v) in called {
+        h.update(other.as_str().as_bytes());
+        h.update(&[0]);
+        h.update(&v.to_le_bytes());
+    }
     h.update(&(params_json.len() as u64).to_le_bytes());
     h.update(params_json);
     for (name, d) in inputs {
@@ -377,6 +384,15 @@ fn stage_version(stage: StageName) -> u32 {
     }
 }
 
+/// The versions of other stages' code a stage runs, so that a change there reruns it too.
+fn called_versions(stage: StageName) -> Vec<(StageName, u32)> {
+    match stage {
+        // Every merge trial and refit is a rigid-body fit.
+        StageName::Merge => vec![(StageName::Rigid, asfm_rigid::STAGE_VERSION)],
+        _ => Vec::new(),
+    }
+}
+
 /// The artifacts evaluate scores: everything of the run that exists.
 const EVALUATED: [&str; 9] = [
     "observations",
@@ -423,7 +439,14 @@ fn run_stage(
     }
     let version = stage_version(stage);
     let params = params_json(stage, config);
-    let key = digest_hex(&cache_key(stage, version, &params, &inputs, oracle));
+    let key = digest_hex(&cache_key(
+        stage,
+        version,
+        &called_versions(stage),
+        &params,
+        &inputs,
+        oracle,
+    ));
     let outputs_intact = |store: &mut Store, rec: &StageRecord| -> bool {
         stage.outputs().iter().all(|o| match rec.outputs.get(*o) {
             Some(d) => {
@@ -522,4 +545,30 @@ fn timings(manifest: &Manifest) -> BTreeMap<String, f64> {
 /// The path of an artifact in a run folder.
 pub fn artifact_path(run_dir: &Path, name: &str) -> PathBuf {
     run_dir.join(format!("{name}.asfm"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merge_cache_key_follows_the_rigid_optimizer_version() {
+        let key = |rigid: u32| {
+            cache_key(
+                StageName::Merge,
+                asfm_merge::STAGE_VERSION,
+                &[(StageName::Rigid, rigid)],
+                b"{}",
+                &[],
+                false,
+            )
+        };
+        assert_ne!(key(3), key(4));
+        assert_eq!(
+            called_versions(StageName::Merge),
+            vec![(StageName::Rigid, asfm_rigid::STAGE_VERSION)]
+        );
+        // Stages that call no other stage's code keep the key they had.
+        assert!(called_versions(StageName::Chain).is_empty());
+    }
 }
