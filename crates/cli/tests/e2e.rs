@@ -3,12 +3,11 @@
 //! against stated tolerances").
 //!
 //! The scene: 800 points, 50 frames of the NMC at θ = 0, seed 1, `segment.k = 12` (22 segments
-//! over-split a scene of 800 points into pieces too small to fit). Measured on it
-//! (release, 7 s): misclassification 0.057, 6 / 6 parts, 5 / 5 joints, tree correct,
-//! E3D 0.0047, Eâ 0.11°, EJ 0.0022, Eφrange 0.11°, Pgc 0.996. The tolerances are the issue's
-//! thresholds for the full scene, except misclassification (≤ 8 % instead of 5 %: with 40 %
-//! of the points the main body's stationary test has less to go on).
-
+//! over-split a scene of 800 points into pieces too small to fit). Measured on it (release,
+//! 3 s, session 4): misclassification 0.017, 6 / 6 parts, 5 / 5 joints, tree correct,
+//! E3D 0.0022, Eâ 0.085°, EJ 0.0021, Eφrange 0.13°, Pgc 0.997. The tolerances are the issue's
+//! thresholds for the full scene (misclassification was held to 8 % until rayspace v3 cleaned
+//! the main body; it is now the issue's 5 %).
 use std::process::Command;
 
 #[test]
@@ -43,7 +42,7 @@ fn reduced_nominal_satellite_is_recovered_within_tolerances() {
     };
     let checks: [(&str, &str, f64, bool); 10] = [
         // (table, key, bound, true = upper bound)
-        ("segmentation", "misclassification", 0.08, true),
+        ("segmentation", "misclassification", 0.05, true),
         ("reconstruction", "e3d", 0.02, true),
         ("joints", "axis_error_deg", 2.0, true),
         ("joints", "location_error", 0.1, true),
