@@ -2,9 +2,11 @@
 //! `cargo run -p asfm-rayspace --example rayspace_report -- ROUTE NOISE_PX [GAMMA_S_PX] [LAMBDA] [D_OMEGA] [PRIOR] [NOISE_PX] [TEST] [MOTION_DEGREE]`
 //! with ROUTE `nmc` or `flyby`, PRIOR `static` or `scene`, TEST `epipolar`, `both` or `motion`
 //! (default), MOTION_DEGREE the degree of the motion test. Environment: RAYSPACE_SEED (sim
-//! seed), RAYSPACE_PATCH / RAYSPACE_NEIGHBOUR (0 or 1), RAYSPACE_K3, RAYSPACE_MINCOMMON,
-//! RAYSPACE_K, RAYSPACE_TAU (params), RAYSPACE_FALSE / RAYSPACE_MISSED (list misclassified
-//! points), RAYSPACE_REPEAT (rerun the stage for CPU-time measurements).
+//! seed), RAYSPACE_PATCH / RAYSPACE_NEIGHBOUR / RAYSPACE_NEIGHBOURHOOD / RAYSPACE_REFINED
+//! (0 or 1), RAYSPACE_K3, RAYSPACE_MINCOMMON, RAYSPACE_K, RAYSPACE_TAU (τ/σ of the RMS
+//! co-moving test, which it selects), RAYSPACE_FALSE / RAYSPACE_MISSED (list misclassified
+//! points, the missed ones with the test that turned them moving), RAYSPACE_REPEAT (rerun the
+//! stage for CPU-time measurements).
 
 use asfm_rayspace::{DepthPrior, Input, Params, run, stage_metrics};
 
@@ -60,7 +62,14 @@ fn main() {
     if let Some(v) = env("RAYSPACE_K3") {
         params.patch_neighbours = v as usize;
     }
+    if let Some(v) = env("RAYSPACE_NEIGHBOURHOOD") {
+        params.neighbourhood_test = v != 0.0;
+    }
+    if let Some(v) = env("RAYSPACE_REFINED") {
+        params.reprojection_refined = v != 0.0;
+    }
     if let Some(v) = env("RAYSPACE_TAU") {
+        params.neighbour_comoving_test = asfm_rayspace::ComovingTest::Rms;
         params.neighbour_comoving_sigmas = v;
     }
     if args.get(6).map(String::as_str) == Some("scene") {
@@ -153,6 +162,20 @@ fn main() {
     // RAYSPACE_FALSE=1 lists the moving points flagged stationary: their part, sightings, and
     // how far the true point moved over its visible frames (units) and in the image (px).
     // RAYSPACE_MISSED=1 lists the main-body points not flagged stationary.
+    let verdicts = asfm_rayspace::verdicts(
+        &Input {
+            observations: &scene.observations,
+        },
+        &params,
+    )
+    .expect("the stage ran");
+    assert!(
+        verdicts
+            .iter()
+            .zip(&rays.points)
+            .all(|(v, r)| (*v == asfm_rayspace::Verdict::Stationary) == r.stationary),
+        "verdicts and the stage disagree"
+    );
     if std::env::var("RAYSPACE_MISSED").is_ok() {
         for (p, r) in rays.points.iter().enumerate() {
             if r.status == asfm_types::RayStatus::Ok
@@ -160,9 +183,10 @@ fn main() {
                 && scene.truth.point_part[p] == scene.truth.root_part
             {
                 println!(
-                    "missed p{p} n {} score {:.2}",
+                    "missed p{p} n {} score {:.2} by {:?}",
                     scene.observations.tracks.track(p).len(),
-                    r.epipolar_score_px.unwrap_or(f64::NAN)
+                    r.epipolar_score_px.unwrap_or(f64::NAN),
+                    verdicts[p]
                 );
             }
         }

@@ -39,7 +39,16 @@
 //!   evidence along the motion of their moving neighbours is significant, and a candidate far
 //!   outside the cloud of candidates (a short track's wrong triangulation) is not stationary;
 //! - then the image **neighbour check** ([`neighbours`]): label propagation over "moves
-//!   rigidly with" in the image;
+//!   rigidly with" in the image (a χ² test of the image offset at the same level, stage
+//!   version 4);
+//! - then the **neighbourhood test** ([`Params::neighbourhood_test`], stage version 4),
+//!   against every point with a triangulation (the moving ones too): a point amid moving
+//!   points (most of its k₃ nearest move, and its nearest moving point is nearer than its
+//!   nearest fixed one by more than twice z times its position's standard deviation) is
+//!   moving unless its track says clearly otherwise ([`motion::FollowEvidence`]); the mirror
+//!   test returns to stationary a point that only its neighbours had turned moving and that
+//!   lies, by the same margin, among fixed points. The geometry decides what no track can
+//!   (a point next to a hinge axis moves 1-2 px in all);
 //! - γs = 1.5 px = 3σ for the default σ = 0.5 px (the largest score of a main-body point on
 //!   the default scenes is 0.9 px on the NMC and 1.3 px on the fly-by); scale γs and σ
 //!   together for other noise;
@@ -55,13 +64,14 @@
 //!   the stationary points in that frame (the "scene depth") when that triangulation is
 //!   degenerate or behind a camera ([`DepthPrior`]).
 //!
-//! **Limits** (measured on the default sim scenes, seeds 1-5, see `docs/method/rayspace.md`):
-//! at σ = 0.5 px the stationary precision is 0.983-0.991 (NMC) and 0.988-0.994 (fly-by), the
-//! recall 0.993-1.000 and 0.983-0.994; what is left are points next to a hinge that travel
-//! 1-2 px in all and a few arm-base points whose 3D neighbourhood is mostly main body.
-//! Precision ≥ 0.99 on every seed is not reached. Moving-point paths are 2.6-4.5× worse on the
-//! fly-by than on the NMC, for every part: the seed's warning that ray-space paths are poor
-//! when the camera turns less than the parts holds.
+//! **Limits** (measured on the default sim scenes, see `docs/method/rayspace.md`): at
+//! σ = 0.5 px the NMC reaches stationary precision and recall ≥ 0.99 on sim seeds 1-10
+//! (0.991-1.000 / 0.995-1.000); the fly-by does on seeds 1, 4, 5 (and 6-8), with precision
+//! 0.984 on seed 2 and 0.977 on seed 9 (short tracks placed units off, arm-base tracks that
+//! mimic fixed points) and recall 0.988 on seed 3 and 0.983 on seed 10 (one or two main-body
+//! points of ~175). Moving-point paths are 2.6-4.5× worse on the fly-by than on the NMC, for
+//! every part: the seed's warning that ray-space paths are poor when the camera turns less
+//! than the parts holds.
 //!
 //! **Determinism.** Points are processed in parallel (rayon) and collected in column order; the
 //! per-frame scene depths are medians (order-free). The output is identical for any thread
@@ -100,7 +110,7 @@ use serde::{Deserialize, Serialize};
 use triangulate::Triangulation;
 
 /// Bump when the output changes for the same input and params.
-pub const STAGE_VERSION: u32 = 3;
+pub const STAGE_VERSION: u32 = 4;
 
 /// The artifacts rayspace reads.
 #[derive(Debug, Clone, Copy)]
@@ -141,6 +151,21 @@ pub enum StationaryTest {
     /// alarm rate detects motions about three times smaller (see docs/method/rayspace.md).
     #[default]
     EpipolarReprojectionAndMotion,
+}
+
+/// How the image neighbour check decides that a neighbour moves rigidly with a point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ComovingTest {
+    /// The RMS change of their image offset is below `neighbour_comoving_sigmas` × σ (stage
+    /// versions 2-3).
+    Rms,
+    /// Their image offset is constant up to the noise at the level of `reprojection_z`: with n
+    /// common frames, `Σ ‖o − ō‖² / (2σ²) < χ²_{1−α}(2(n − 1))` ([`neighbours::Comoving`]).
+    /// Default (stage version 4): it asks more of long common stretches (≈ 2.3σ RMS over 100
+    /// frames, 2.65σ over 20) than the fixed 3σ.
+    #[default]
+    Chi2,
 }
 
 /// Parameters of the rayspace stage.
@@ -199,10 +224,37 @@ pub struct Params {
     /// off). Unitless, > 0. Default 6 (5 lost main-body points on fly-by seed 4, 6 none on
     /// seeds 1-5; docs/method/rayspace.md).
     pub isolation_factor: f64,
+    /// Whether the reprojection χ² test uses the residual of the maximum-likelihood static
+    /// point (one Gauss-Newton step of the reprojection error from the linear triangulation,
+    /// `Σ‖r‖² − rᵀJ(JᵀJ)⁻¹Jᵀr`) instead of the linear triangulation's own residual. The χ²(2n − 3)
+    /// law holds for the former; the latter minimizes ray distances, not pixels, and is larger.
+    /// Default true (stage version 4).
+    pub reprojection_refined: bool,
+    /// Whether the neighbourhood test runs last (stage version 4), over every point with a
+    /// triangulation in front of its cameras (moving ones included, by their static
+    /// triangulation). A point still stationary turns moving when most of its
+    /// `patch_neighbours` nearest points in 3D are moving, its nearest moving point is nearer
+    /// than its nearest fixed one by more than `2 z σ_x` (σ_x: the largest standard deviation
+    /// of its own position, z = `reprojection_z`), and its track is consistent with the motion
+    /// of those moving neighbours or rejects standing still (z ≥ `reprojection_z` along that
+    /// motion); for points that move too little to tell from their tracks
+    /// (next to a hinge axis) or whose motion mimics a fixed point's (the arm's base turning
+    /// about z as the NMC camera does). The other direction: a point that passed every
+    /// per-track test but was turned moving by the patch test, the follow-ups or the image
+    /// neighbour check is stationary again when at most half of those nearest points are
+    /// moving, its nearest fixed point is nearer by more than `2 z σ_x`, and its track does
+    /// not reject "fixed" along its moving neighbours' motion (z < `reprojection_z`) or
+    /// rejects that motion. Default true (docs/method/rayspace.md: NMC precision 0.983 →
+    /// 0.993 and fly-by recall 0.988 → 1.000 on sim seed 1).
+    pub neighbourhood_test: bool,
     /// k: how many nearest image neighbours the neighbour check looks at, ≥ 1. Default 8.
     pub neighbours: usize,
-    /// τ / σ: a neighbour moves rigidly with the point when the RMS change of their image
-    /// offset is below τ = this × `noise_px` (two fixed points alone give 2σ), > 0. Default 3.
+    /// How a neighbour is found to move rigidly with the point (see [`ComovingTest`]).
+    /// Default `chi2`.
+    pub neighbour_comoving_test: ComovingTest,
+    /// τ / σ for `neighbour_comoving_test = rms`: a neighbour moves rigidly with the point
+    /// when the RMS change of their image offset is below τ = this × `noise_px` (two fixed
+    /// points alone give 2σ), > 0. Default 3.
     pub neighbour_comoving_sigmas: f64,
     /// The fewest frames a neighbour must share with the point to count in the neighbour
     /// check, ≥ 2. Default 20 (stage version 3; with 5, fixed and moving points seen together
@@ -231,7 +283,10 @@ impl Default for Params {
             patch_neighbours: 8,
             patch_follow_z: 1.645,
             isolation_factor: 6.0,
+            reprojection_refined: true,
+            neighbourhood_test: true,
             neighbours: 8,
+            neighbour_comoving_test: ComovingTest::Chi2,
             neighbour_comoving_sigmas: 3.0,
             neighbour_min_common_frames: 20,
             depth_prior_weight: 1e-4,
@@ -356,11 +411,21 @@ fn reprojection_passes(
     params: &Params,
 ) -> bool {
     let mut sum_sq = 0.0;
+    let mut jtj = nalgebra::Matrix3::zeros();
+    let mut jtr = nalgebra::Vector3::zeros();
     for (&f, uv) in frames.iter().zip(uvs) {
-        let Some(q) = cams[f].project(p_in_w) else {
+        let Some((r, jacobian)) = motion::residual_and_jacobian(&cams[f], p_in_w, *uv) else {
             return false;
         };
-        sum_sq += (q[0] - uv[0]).powi(2) + (q[1] - uv[1]).powi(2);
+        sum_sq += r.norm_squared();
+        jtj += jacobian.transpose() * jacobian;
+        jtr += jacobian.transpose() * r;
+    }
+    if params.reprojection_refined {
+        // The first-order residual of the ML point: RSS − (Jᵀr)ᵀ (JᵀJ)⁻¹ Jᵀr.
+        if let Some(chol) = jtj.cholesky() {
+            sum_sq = (sum_sq - jtr.dot(&chol.solve(&jtr))).max(0.0);
+        }
     }
     let dof = (2 * frames.len() - 3) as f64;
     sum_sq / (params.noise_px * params.noise_px) < chi2_quantile(dof, params.reprojection_z)
@@ -561,7 +626,8 @@ fn smooth_point(
 
 /// The patch test (see [`motion::RigidShare`]) over the candidates (points that passed the
 /// per-track tests), each with its patch: its k₃ nearest candidates in 3D, by static
-/// triangulation. Returns the flag per point (true = moving):
+/// triangulation. Returns three flags per point (true = moving): isolated (1), moving by its
+/// patch (2), and moving after the follow-ups (3, which includes 1 and 2):
 /// 1. a candidate far outside the cloud of candidates (its k₃-th neighbour more than
 ///    `isolation_factor` × the median of that distance away) is moving;
 /// 2. a candidate is moving when its patch, itself included, shows a common rigid motion,
@@ -576,7 +642,7 @@ fn patch_moving(
     scored: &[Option<Scored>],
     candidates: &[bool],
     params: &Params,
-) -> Vec<bool> {
+) -> (Vec<bool>, Vec<bool>, Vec<bool>) {
     let positions: Vec<Option<P3>> = scored
         .iter()
         .zip(candidates)
@@ -587,7 +653,8 @@ fn patch_moving(
         .collect();
     let count = positions.iter().flatten().count();
     if count == 0 {
-        return vec![false; scored.len()];
+        let none = vec![false; scored.len()];
+        return (none.clone(), none.clone(), none);
     }
     let center = P3::from(
         positions
@@ -666,10 +733,7 @@ fn patch_moving(
             let Some(own) = shares[p].as_ref() else {
                 return false;
             };
-            if isolated[p] {
-                return true;
-            }
-            if patches[p].is_empty() {
+            if isolated[p] || patches[p].is_empty() {
                 return false;
             }
             let others: Vec<&motion::RigidShare> = patches[p]
@@ -679,6 +743,10 @@ fn patch_moving(
             motion::moves_with_patch(own, &others, params.noise_px, params.reprojection_z)
         })
         .collect();
+    let by_patch = moving.clone();
+    for (m, &i) in moving.iter_mut().zip(&isolated) {
+        *m |= i;
+    }
     // Follow-up passes: a candidate whose own track follows the motion of its moving
     // neighbours (estimated from them alone) is moving too.
     for _pass in 0..scored.len() {
@@ -704,7 +772,330 @@ fn patch_moving(
             moving[p] = true;
         }
     }
-    moving
+    (isolated, by_patch, moving)
+}
+
+/// Why a point ends up stationary or not: the first test that turned it moving, in the order
+/// the stage applies them ([`verdicts`] gives it per point, for reports and diagnostics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Seen in fewer than two frames: not classified.
+    TooFewSightings,
+    /// Stationary: it passed every test.
+    Stationary,
+    /// Failed a per-track test: the epipolar score, the reprojection χ² or the motion test
+    /// ([`StationaryTest`]), or its triangulation is degenerate or behind a camera.
+    Track,
+    /// Far outside the cloud of candidates ([`Params::isolation_factor`]).
+    Isolated,
+    /// Its patch shows a common rigid motion that its own track leans toward
+    /// ([`motion::moves_with_patch`]).
+    Patch,
+    /// A follow-up pass of the patch test: its track follows the motion of its moving patch
+    /// neighbours ([`Params::patch_follow_z`]).
+    FollowUp,
+    /// The image neighbour check ([`neighbours`]).
+    Neighbour,
+    /// The neighbourhood test ([`Params::neighbourhood_test`]): it lies among moving points,
+    /// significantly nearer to a moving point than to a fixed one, and its track does not say
+    /// otherwise. (The same test's other direction turns points that only their neighbours
+    /// had turned moving back to [`Verdict::Stationary`].)
+    Neighbourhood,
+}
+
+/// Turns the stationary points flagged in `flags` moving, for the reason `why`.
+fn turn_moving(
+    scored: &mut [Option<Scored>],
+    verdicts: &mut [Verdict],
+    flags: &[bool],
+    why: Verdict,
+) {
+    for ((s, v), &flag) in scored.iter_mut().zip(verdicts.iter_mut()).zip(flags) {
+        if let Some(s) = s.as_mut().filter(|s| flag && s.stationary) {
+            s.stationary = false;
+            *v = why;
+        }
+    }
+}
+
+/// Classifies every scored point, clearing `stationary` of those found moving; returns the
+/// verdict per point.
+fn classify(
+    obs: &Observations,
+    cams: &[Camera],
+    scored: &mut [Option<Scored>],
+    params: &Params,
+) -> Vec<Verdict> {
+    let npts = scored.len();
+    let mut verdicts: Vec<Verdict> = scored
+        .iter()
+        .map(|s| match s {
+            None => Verdict::TooFewSightings,
+            Some(s) if s.stationary => Verdict::Stationary,
+            Some(_) => Verdict::Track,
+        })
+        .collect();
+    if !(params.neighbour_check || params.patch_test || params.neighbourhood_test) {
+        return verdicts;
+    }
+    let candidates: Vec<bool> = scored
+        .iter()
+        .map(|s| s.as_ref().is_some_and(|s| s.stationary))
+        .collect();
+    // The co-moving image neighbours are those of the per-track candidates (before the patch
+    // test), as in stage version 3.
+    let neighbours = if params.neighbour_check {
+        neighbours::comoving_neighbours(
+            &obs.tracks,
+            &candidates,
+            &vec![true; npts],
+            params.neighbours,
+            params.neighbour_min_common_frames,
+            match params.neighbour_comoving_test {
+                ComovingTest::Rms => neighbours::Comoving::RmsBelowPx(
+                    params.neighbour_comoving_sigmas * params.noise_px,
+                ),
+                ComovingTest::Chi2 => neighbours::Comoving::Chi2 {
+                    noise_px: params.noise_px,
+                    z: params.reprojection_z,
+                },
+            },
+        )
+    } else {
+        Vec::new()
+    };
+    if params.patch_test {
+        let (isolated, patch, follow_up) = patch_moving(obs, cams, scored, &candidates, params);
+        turn_moving(scored, &mut verdicts, &isolated, Verdict::Isolated);
+        turn_moving(scored, &mut verdicts, &patch, Verdict::Patch);
+        turn_moving(scored, &mut verdicts, &follow_up, Verdict::FollowUp);
+    }
+    if params.neighbour_check {
+        let stationary: Vec<bool> = scored
+            .iter()
+            .map(|s| s.as_ref().is_some_and(|s| s.stationary))
+            .collect();
+        let moves = neighbours::moves_with_neighbours(&stationary, &neighbours);
+        turn_moving(scored, &mut verdicts, &moves, Verdict::Neighbour);
+    }
+    if params.neighbourhood_test {
+        // One pass (repeating it until nothing changes cost the NMC main-body points on
+        // seed 1: recall 0.996 → 0.993).
+        let (moving, fixed) = neighbourhood_tests(obs, cams, scored, &verdicts, params);
+        turn_moving(scored, &mut verdicts, &moving, Verdict::Neighbourhood);
+        for ((s, v), back) in scored.iter_mut().zip(verdicts.iter_mut()).zip(fixed) {
+            if let Some(s) = s.as_mut().filter(|_| back) {
+                s.stationary = true;
+                *v = Verdict::Stationary;
+            }
+        }
+    }
+    verdicts
+}
+
+/// The neighbourhood test (stage version 4) over the points still stationary, against
+/// every point with a triangulation in front of its cameras (the rejected, moving ones too,
+/// placed by their static triangulation). A stationary point p at `x` turns moving when
+/// 1. most of its k₃ nearest points (`patch_neighbours`) are moving (a k-NN vote; with
+///    fewer than k₃ other points the test does not apply);
+/// 2. its nearest moving point is nearer than its nearest fixed point by more than
+///    `2 z σ_x`, with σ_x the largest standard deviation of its own position
+///    ([`triangulate::position_covariance`]) and z = `reprojection_z`: the difference of two
+///    distances changes by at most twice the displacement of x, so the sign holds at the
+///    one-sided level α for the true position too;
+/// 3. its track does not overrule the geometry: it is consistent with the motion of its
+///    moving k₃ nearest points ([`motion::FollowEvidence::consistent_with_moving`] at the same
+///    z) or it rejects standing still (`z ≥ z`): a main-body point next to a moving part that
+///    would show the part's motion clearly, does not, and fits a fixed point stays.
+///
+/// Its mirror turns a point that passed every per-track test but was turned moving by its
+/// neighbours (the patch test, the follow-ups or the image neighbour check) back to
+/// stationary when
+/// 1. at most half of its k₃ nearest points are moving;
+/// 2. its nearest fixed point is nearer than its nearest moving point by more than `2 z σ_x`;
+/// 3. its track does not overrule the geometry: it is consistent with standing still
+///    (`z < z`, [`motion::FollowEvidence::consistent_with_fixed`]) or it rejects the motion of
+///    its moving k₃ nearest points (there must be at least one).
+///
+/// One pass over the labels as they are (both directions see the same labels); returns the
+/// flags per point (moving now, stationary again).
+fn neighbourhood_tests(
+    obs: &Observations,
+    cams: &[Camera],
+    scored: &[Option<Scored>],
+    verdicts: &[Verdict],
+    params: &Params,
+) -> (Vec<bool>, Vec<bool>) {
+    let n = scored.len();
+    let located: Vec<Option<P3>> = scored
+        .iter()
+        .map(|s| match s.as_ref()?.triangulation {
+            Triangulation::Point { p_in_w, min_depth } if min_depth > 0.0 => Some(p_in_w),
+            _ => None,
+        })
+        .collect();
+    let fixed: Vec<bool> = scored
+        .iter()
+        .map(|s| s.as_ref().is_some_and(|s| s.stationary))
+        .collect();
+    let members: Vec<(usize, P3)> = located
+        .iter()
+        .enumerate()
+        .filter_map(|(p, x)| Some((p, (*x)?)))
+        .collect();
+    if members.is_empty() {
+        return (vec![false; n], vec![false; n]);
+    }
+    let center = P3::from(
+        members
+            .iter()
+            .fold(V3::zeros(), |acc, (_, x)| acc + x.coords)
+            / members.len() as f64,
+    );
+    let t_range = (0..obs.frames()).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), f| {
+        let t = obs.times_s.get(f).copied().unwrap_or(f as f64);
+        (lo.min(t), hi.max(t))
+    });
+    let z = params.reprojection_z;
+    // Whether a point may be turned back: it passed the per-track tests (and is not isolated).
+    let by_neighbours: Vec<bool> = verdicts
+        .iter()
+        .map(|v| matches!(v, Verdict::Patch | Verdict::FollowUp | Verdict::Neighbour))
+        .collect();
+    // Conditions 1 and 2 of either test: the moving ones among the k₃ nearest of the points
+    // that meet them.
+    let geometric: Vec<Option<Vec<usize>>> = (0..n)
+        .into_par_iter()
+        .map(|p| {
+            if !fixed[p] && !by_neighbours[p] {
+                return None;
+            }
+            let (x, s) = (located[p]?, scored[p].as_ref()?);
+            let mut by_distance: Vec<(f64, usize)> = members
+                .iter()
+                .filter(|&&(q, _)| q != p)
+                .map(|&(q, y)| ((y - x).norm(), q))
+                .collect();
+            let nearest = |moving: bool| {
+                by_distance
+                    .iter()
+                    .filter(|d| fixed[d.1] != moving)
+                    .map(|d| d.0)
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let (d_moving, d_fixed) = (nearest(true), nearest(false));
+            // The margin by which the point is nearer to its own kind's opposite.
+            let margin = if fixed[p] {
+                d_fixed - d_moving
+            } else {
+                d_moving - d_fixed
+            };
+            // (NaN when neither kind exists; +∞ when only the other kind does.)
+            if margin.is_nan() || margin <= 0.0 {
+                return None;
+            }
+            // The vote needs a whole neighbourhood.
+            let k = params.patch_neighbours;
+            if by_distance.len() < k {
+                return None;
+            }
+            let order =
+                |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+            by_distance.select_nth_unstable_by(k - 1, order);
+            let moving: Vec<usize> = by_distance[..k]
+                .iter()
+                .filter(|d| !fixed[d.1])
+                .map(|d| d.1)
+                .collect();
+            let mostly_moving = 2 * moving.len() > k;
+            if mostly_moving != fixed[p] || moving.is_empty() {
+                return None;
+            }
+            let covariance =
+                triangulate::position_covariance(&x, &s.frames, cams, params.noise_px)?;
+            let sigma = covariance
+                .symmetric_eigen()
+                .eigenvalues
+                .max()
+                .max(0.0)
+                .sqrt();
+            (margin > 2.0 * z * sigma).then_some(moving)
+        })
+        .collect();
+    let mut needed = vec![false; n];
+    for (p, g) in geometric.iter().enumerate() {
+        if let Some(moving) = g {
+            needed[p] = true;
+            for &q in moving {
+                needed[q] = true;
+            }
+        }
+    }
+    let shares: Vec<Option<motion::RigidShare>> = (0..n)
+        .into_par_iter()
+        .map(|p| {
+            if !needed[p] {
+                return None;
+            }
+            let (x, s) = (located[p]?, scored[p].as_ref()?);
+            motion::rigid_share(
+                &x,
+                &s.frames,
+                &s.uvs,
+                cams,
+                &obs.times_s,
+                t_range,
+                params.motion_degree,
+                &center,
+            )
+        })
+        .collect();
+    // Condition 3: whether the track agrees with what the geometry says, for the points that
+    // meet 1 and 2.
+    let agrees: Vec<bool> = (0..n)
+        .into_par_iter()
+        .map(|p| {
+            let (Some(moving), Some(own)) = (geometric[p].as_ref(), shares[p].as_ref()) else {
+                return false;
+            };
+            let others: Vec<&motion::RigidShare> =
+                moving.iter().filter_map(|&q| shares[q].as_ref()).collect();
+            if others.is_empty() {
+                return false;
+            }
+            let evidence = motion::follow_evidence(own, &others, params.noise_px);
+            let (moving_fits, fixed_fits) = (
+                evidence.consistent_with_moving(z),
+                evidence.consistent_with_fixed(z),
+            );
+            // The track overrules the geometry only when it rejects the geometry's side and
+            // is consistent with the other.
+            if fixed[p] {
+                moving_fits || !fixed_fits
+            } else {
+                fixed_fits || !moving_fits
+            }
+        })
+        .collect();
+    let turn_moving = (0..n).map(|p| fixed[p] && agrees[p]).collect();
+    let turn_fixed = (0..n).map(|p| !fixed[p] && agrees[p]).collect();
+    (turn_moving, turn_fixed)
+}
+
+/// The verdict of the stage's classification for every point (column order): stationary, or
+/// the first test that turned it moving. The same classification as [`run`], without the
+/// smoothing.
+pub fn verdicts(input: &Input<'_>, params: &Params) -> Result<Vec<Verdict>, Error> {
+    params.validate()?;
+    let obs = input.observations;
+    obs.validate()?;
+    let cams = obs.cameras.as_deref().ok_or(Error::NoCameras)?;
+    let mut scored: Vec<Option<Scored>> = (0..obs.points())
+        .into_par_iter()
+        .map(|p| score_point(obs, cams, p, params))
+        .collect();
+    Ok(classify(obs, cams, &mut scored, params))
 }
 
 fn too_few() -> PointRays {
@@ -737,41 +1128,7 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
         .collect();
     progress.finish();
 
-    if params.neighbour_check || params.patch_test {
-        let candidates: Vec<bool> = scored
-            .iter()
-            .map(|s| s.as_ref().is_some_and(|s| s.stationary))
-            .collect();
-        let everyone = vec![true; npts];
-        let neighbours = neighbours::comoving_neighbours(
-            &obs.tracks,
-            &candidates,
-            &everyone,
-            params.neighbours,
-            params.neighbour_min_common_frames,
-            params.neighbour_comoving_sigmas * params.noise_px,
-        );
-        if params.patch_test {
-            let moving = patch_moving(obs, cams, &scored, &candidates, params);
-            for (s, moving) in scored.iter_mut().zip(moving) {
-                if let Some(s) = s.as_mut().filter(|_| moving) {
-                    s.stationary = false;
-                }
-            }
-        }
-        if params.neighbour_check {
-            let stationary: Vec<bool> = scored
-                .iter()
-                .map(|s| s.as_ref().is_some_and(|s| s.stationary))
-                .collect();
-            let moves = neighbours::moves_with_neighbours(&stationary, &neighbours);
-            for (s, moves) in scored.iter_mut().zip(moves) {
-                if let Some(s) = s.as_mut().filter(|_| moves) {
-                    s.stationary = false;
-                }
-            }
-        }
-    }
+    let _ = classify(obs, cams, &mut scored, params);
 
     let scene_depth = scene_depths(obs.frames(), &scored);
 
@@ -1168,6 +1525,54 @@ mod tests {
         let others: Vec<&motion::RigidShare> = moving[1..].iter().collect();
         let z = motion::follows(&fixed[0], &others, 0.5);
         assert!(z.abs() < 1e-6, "noise-free fixed point: z = {z}");
+    }
+
+    #[test]
+    fn follow_evidence_tells_a_point_moving_with_the_plate_from_a_fixed_one() {
+        let moving = plate_shares(0.3);
+        let fixed = plate_shares(0.0);
+        let others: Vec<&motion::RigidShare> = moving
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != 4)
+            .map(|(_, s)| s)
+            .collect();
+        let z = Params::default().reprojection_z;
+        let along = motion::follow_evidence(&moving[4], &others, 0.5);
+        assert!(along.spread >= 1.0, "{along:?}");
+        assert!(along.s > 2.0 * z * along.spread, "{along:?}");
+        // Noise-free, it shows about all of the motion its neighbours predict.
+        assert!((along.z - along.s).abs() < 0.2 * along.s, "{along:?}");
+        assert!(along.consistent_with_moving(z) && !along.consistent_with_fixed(z));
+        let still = motion::follow_evidence(&fixed[4], &others, 0.5);
+        assert!(still.z.abs() < 1e-6, "{still:?}");
+        assert!(
+            still.consistent_with_fixed(z) && !still.consistent_with_moving(z),
+            "{still:?}"
+        );
+    }
+
+    #[test]
+    fn position_covariance_shrinks_with_the_views_and_scales_with_the_noise() {
+        let cams = orbit(40, 25.0, 1.5);
+        let p = P3::new(0.5, -0.3, 1.0);
+        let few: Vec<usize> = (0..5).collect();
+        let many: Vec<usize> = (0..40).collect();
+        let c_few = triangulate::position_covariance(&p, &few, &cams, 0.5).unwrap();
+        let c_many = triangulate::position_covariance(&p, &many, &cams, 0.5).unwrap();
+        let c_noisier = triangulate::position_covariance(&p, &many, &cams, 1.0).unwrap();
+        assert!((c_noisier - c_many * 4.0).norm() < 1e-9 * c_noisier.norm());
+        let (e_few, e_many) = (c_few.symmetric_eigen(), c_many.symmetric_eigen());
+        assert!(e_many.eigenvalues.min() > 0.0);
+        // Five views over 0.15 rad hardly fix the depth; forty over 1.5 rad do.
+        assert!(e_many.eigenvalues.max() < 0.01 * e_few.eigenvalues.max());
+        // Across the rays: σ × range / f / √n.
+        let lateral = 0.5 * 25.0 / 1000.0 / 40f64.sqrt();
+        let smallest = e_many.eigenvalues.min().sqrt();
+        assert!(
+            smallest > 0.3 * lateral && smallest < 3.0 * lateral,
+            "{smallest} vs {lateral}"
+        );
     }
 
     #[test]

@@ -35,7 +35,7 @@ fn legendre(x: f64, degree: usize) -> Vec<f64> {
 
 /// The residual `uv − π(p)` and the Jacobian `∂π/∂p` of one sighting; `None` behind the
 /// camera.
-fn residual_and_jacobian(
+pub(crate) fn residual_and_jacobian(
     cam: &Camera,
     p_in_w: &P3,
     uv: [f64; 2],
@@ -262,8 +262,51 @@ pub fn moves_with_patch(own: &RigidShare, others: &[&RigidShare], noise_px: f64,
 /// independent of m̂), about `√(m̂ᵀ N_own m̂) / σ` when it moves with the others. 0 when
 /// the motion does not reach own's track.
 pub fn follows(own: &RigidShare, others: &[&RigidShare], noise_px: f64) -> f64 {
+    follow_evidence(own, others, noise_px).z
+}
+
+/// Own's evidence along the motion of the others ([`follows`]) and what a point moving with
+/// them would show.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowEvidence {
+    /// `z = m̂ᵀ b_own / (σ √(m̂ᵀ N_own m̂))`: N(0, 1) when own is fixed.
+    pub z: f64,
+    /// `s = √(m̂ᵀ N_own m̂) / σ`: the mean of z when own moves exactly as m̂ says, i.e. how
+    /// many σ the others' motion would show in own's track.
+    pub s: f64,
+    /// The standard deviation of z when own moves as the others do, `√(1 + v)`: m̂ is itself
+    /// estimated (covariance `σ² N₋⁺`), which adds `v = wᵀ N₋⁺ w / (m̂ᵀ N_own m̂)` with
+    /// `w = N_own m̂` to the unit variance of own's noise (first order). ≥ 1.
+    pub spread: f64,
+}
+
+impl FollowEvidence {
+    /// Whether own's track is consistent with moving as the others do: "moves with them"
+    /// (z ~ N(s, spread²)) is not rejected at the one-sided normal quantile `z_alpha`,
+    /// `z > s − z_alpha · spread`. A fixed point next to a patch whose motion it would show
+    /// clearly (s well above 2 z_alpha · spread) fails it with probability ≈ 1; a point too
+    /// little reached by the motion to tell (small s) passes.
+    pub fn consistent_with_moving(&self, z_alpha: f64) -> bool {
+        self.z > self.s - z_alpha * self.spread
+    }
+
+    /// Whether own's track is consistent with standing still: "fixed" (z ~ N(0, 1)) is not
+    /// rejected at the one-sided normal quantile `z_alpha`, `z < z_alpha`.
+    pub fn consistent_with_fixed(&self, z_alpha: f64) -> bool {
+        self.z < z_alpha
+    }
+}
+
+/// [`follows`] with the sensitivity `s` (see [`FollowEvidence`]); z = s = 0 when the motion
+/// does not reach own's track.
+pub fn follow_evidence(own: &RigidShare, others: &[&RigidShare], noise_px: f64) -> FollowEvidence {
+    let none = FollowEvidence {
+        z: 0.0,
+        s: 0.0,
+        spread: 1.0,
+    };
     let Some(first) = others.first() else {
-        return 0.0;
+        return none;
     };
     let mut normal = first.normal.clone();
     let mut rhs = first.rhs.clone();
@@ -271,18 +314,26 @@ pub fn follows(own: &RigidShare, others: &[&RigidShare], noise_px: f64) -> f64 {
         normal += &s.normal;
         rhs += &s.rhs;
     }
-    let motion = pseudo_solve(&normal, &rhs);
-    let sensitivity = (&own.normal * &motion).dot(&motion);
+    let eig = normal.symmetric_eigen();
+    let motion = pseudo_apply(&eig, &rhs);
+    let reach = &own.normal * &motion;
+    let sensitivity = reach.dot(&motion);
     if sensitivity <= 0.0 {
-        return 0.0;
+        return none;
     }
-    motion.dot(&own.rhs) / (noise_px * sensitivity.sqrt())
+    FollowEvidence {
+        z: motion.dot(&own.rhs) / (noise_px * sensitivity.sqrt()),
+        s: sensitivity.sqrt() / noise_px,
+        spread: (1.0 + reach.dot(&pseudo_apply(&eig, &reach)) / sensitivity).sqrt(),
+    }
 }
 
-/// `N⁺ b` for a symmetric positive semi-definite N (eigenvalues below 10⁻⁹ of the largest
-/// dropped).
-fn pseudo_solve(normal: &DMatrix<f64>, rhs: &DVector<f64>) -> DVector<f64> {
-    let eig = normal.clone().symmetric_eigen();
+/// `N⁺ b` from the eigendecomposition of a symmetric positive semi-definite N (eigenvalues
+/// below 10⁻⁹ of the largest dropped).
+fn pseudo_apply(
+    eig: &nalgebra::linalg::SymmetricEigen<f64, nalgebra::Dyn>,
+    rhs: &DVector<f64>,
+) -> DVector<f64> {
     let largest = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
     let mut out = DVector::zeros(rhs.len());
     if largest <= 0.0 {

@@ -78,6 +78,24 @@ pub fn triangulate(rays: &[(P3, V3)]) -> Triangulation {
     Triangulation::Point { p_in_w, min_depth }
 }
 
+/// The covariance of a static point's maximum-likelihood position from its sightings in
+/// `frames` at pixel noise σ (`noise_px`): `σ² (Σ_k J_kᵀ J_k)⁻¹`, with `J_k` the 2 × 3
+/// Jacobian of the projection into camera k at `p_in_w` (units²). `None` when a sighting is
+/// behind its camera or the normal matrix is singular.
+pub fn position_covariance(
+    p_in_w: &P3,
+    frames: &[usize],
+    cams: &[asfm_types::Camera],
+    noise_px: f64,
+) -> Option<Matrix3<f64>> {
+    let mut normal = Matrix3::zeros();
+    for &f in frames {
+        let (_, jacobian) = crate::motion::residual_and_jacobian(cams.get(f)?, p_in_w, [0.0; 2])?;
+        normal += jacobian.transpose() * jacobian;
+    }
+    normal.try_inverse().map(|inv| inv * (noise_px * noise_px))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,9 +2,10 @@
 //!
 //! Tolerances: the σ = 0 bounds come from the issue (≤ 1e-6 units; precision and recall
 //! ≥ 0.99 once γs and σ are set for noise-free data); the default-σ bounds are the issue's
-//! 0.01 units for the main body and, for the classification, floors a little under what the
-//! method reaches on seed 1 (NMC 0.983 / 0.996, fly-by 0.994 / 0.988; sim seeds 1-5 give
-//! 0.983-0.994 precision and 0.983-1.000 recall, see docs/method/rayspace.md).
+//! 0.01 units for the main body and its 0.99 for the classification, which stage version 4
+//! reaches on sim seed 1 (NMC 0.993 / 0.996, fly-by 0.994 / 1.000; seeds 1-5 give NMC
+//! 0.991-1.000 / 0.996-1.000 and fly-by 0.984-1.000 / 0.988-1.000, see
+//! docs/method/rayspace.md).
 
 use asfm_rayspace::{Input, Params, RaySpaceMetrics, run, stage_metrics};
 use asfm_sim::Route;
@@ -88,7 +89,7 @@ fn nmc_default_noise_main_body_within_a_hundredth() {
         m.stationary_recall.unwrap(),
     );
     assert!(r >= 0.99, "NMC σ = 0.5: recall {r}");
-    assert!(p >= 0.975, "NMC σ = 0.5: precision {p}");
+    assert!(p >= 0.99, "NMC σ = 0.5: precision {p}");
     // Stationary points: every estimate is the static position.
     for pr in rs.points.iter().filter(|p| p.stationary) {
         let s0 = pr.static_position.unwrap();
@@ -104,8 +105,8 @@ fn flyby_default_noise_recall_and_precision() {
         m.stationary_precision.unwrap(),
         m.stationary_recall.unwrap(),
     );
-    assert!(r >= 0.98, "fly-by σ = 0.5: recall {r}");
-    assert!(p >= 0.985, "fly-by σ = 0.5: precision {p}");
+    assert!(r >= 0.99, "fly-by σ = 0.5: recall {r}");
+    assert!(p >= 0.99, "fly-by σ = 0.5: precision {p}");
     assert!(m.static_point_error_median.unwrap() <= 0.01);
 }
 
@@ -114,17 +115,85 @@ fn the_patch_test_removes_moving_points_that_mimic_fixed_ones() {
     // Without it (stage version 2) the NMC's precision was 0.938 at recall 0.993: arm-base
     // points whose tracks each fit a fixed point. Jointly with their 3D neighbours they show
     // the arm's motion; the main body's points do not.
+    // Both without the neighbourhood test (stage version 4), which would otherwise take in
+    // part of what the patch test finds (precision 0.950 with it alone, 0.993 with both).
     let s = scene(Route::Nmc, 0.5);
-    let (_, with) = rayspace(&s, &Params::default());
+    let with_params = Params {
+        neighbourhood_test: false,
+        ..Params::default()
+    };
+    let (_, with) = rayspace(&s, &with_params);
     let without_params = Params {
         patch_test: false,
-        ..Params::default()
+        ..with_params.clone()
     };
     let (_, without) = rayspace(&s, &without_params);
     let gain = with.stationary_precision.unwrap() - without.stationary_precision.unwrap();
     assert!(gain >= 0.02, "precision gain {gain}");
     let loss = without.stationary_recall.unwrap() - with.stationary_recall.unwrap();
     assert!(loss <= 0.005, "recall loss {loss}");
+}
+
+#[test]
+fn the_neighbourhood_test_finds_hinge_and_arm_base_points_and_returns_main_body_ones() {
+    // NMC: the panel points next to a hinge axis and the arm-base points that pass every test
+    // of their own lie among moving points (v3 precision 0.983 on seed 1). Fly-by: main-body
+    // points seen over all 100 frames that the patch test or its follow-ups turned moving lie
+    // among fixed points (v3 recall 0.988).
+    let without_params = Params {
+        neighbourhood_test: false,
+        ..Params::default()
+    };
+    let s = scene(Route::Nmc, 0.5);
+    let (_, with) = rayspace(&s, &Params::default());
+    let (_, without) = rayspace(&s, &without_params);
+    let gain = with.stationary_precision.unwrap() - without.stationary_precision.unwrap();
+    assert!(gain >= 0.005, "NMC precision gain {gain}");
+    assert!(
+        with.stationary_recall.unwrap() >= without.stationary_recall.unwrap(),
+        "NMC recall {:?} vs {:?} without",
+        with.stationary_recall,
+        without.stationary_recall
+    );
+    let s = scene(Route::Flyby, 0.5);
+    let (_, with) = rayspace(&s, &Params::default());
+    let (_, without) = rayspace(&s, &without_params);
+    let gain = with.stationary_recall.unwrap() - without.stationary_recall.unwrap();
+    assert!(gain >= 0.005, "fly-by recall gain {gain}");
+    assert!(
+        with.stationary_precision.unwrap() >= without.stationary_precision.unwrap(),
+        "fly-by precision {:?} vs {:?} without",
+        with.stationary_precision,
+        without.stationary_precision
+    );
+}
+
+#[test]
+fn verdicts_name_exactly_the_stationary_points() {
+    let sim = asfm_sim::Params {
+        points: 600,
+        frames: 40,
+        ..asfm_sim::Params::default()
+    };
+    let s = asfm_sim::run(&asfm_sim::Input::default(), &sim, &NoProgress).unwrap();
+    let input = Input {
+        observations: &s.observations,
+    };
+    let rs = run(&input, &Params::default(), &NoProgress).unwrap();
+    let verdicts = asfm_rayspace::verdicts(&input, &Params::default()).unwrap();
+    assert_eq!(verdicts.len(), rs.points.len());
+    for (p, (v, r)) in verdicts.iter().zip(&rs.points).enumerate() {
+        assert_eq!(
+            *v == asfm_rayspace::Verdict::Stationary,
+            r.stationary,
+            "point {p}: {v:?}"
+        );
+        assert_eq!(
+            *v == asfm_rayspace::Verdict::TooFewSightings,
+            r.status == asfm_types::RayStatus::TooFewSightings,
+            "point {p}: {v:?}"
+        );
+    }
 }
 
 #[test]
@@ -136,6 +205,7 @@ fn the_seed_literal_epipolar_test_cannot_separate_at_default_noise() {
         stationary_test: asfm_rayspace::StationaryTest::Epipolar,
         patch_test: false,
         neighbour_check: false,
+        neighbourhood_test: false,
         ..Params::default()
     };
     let (_, m) = rayspace(&s, &params);
