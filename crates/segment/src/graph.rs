@@ -111,16 +111,22 @@ impl Graph {
         }
         let mut row_ptr = Vec::with_capacity(nodes.len() + 1);
         row_ptr.push(0);
-        let mut cols = Vec::new();
-        let mut weights = Vec::new();
+        let stored: usize = nodes
+            .iter()
+            .map(|&g| self.row_ptr[g + 1] - self.row_ptr[g])
+            .sum();
+        let mut cols = Vec::with_capacity(stored);
+        let mut weights = Vec::with_capacity(stored);
+        let mut row: Vec<(usize, f64)> = Vec::new();
         for &g in nodes {
             let (c, w) = self.row(g);
-            let mut row: Vec<(usize, f64)> = c
-                .iter()
-                .zip(w)
-                .filter(|(j, _)| local[**j] != usize::MAX)
-                .map(|(j, w)| (local[*j], *w))
-                .collect();
+            row.clear();
+            row.extend(
+                c.iter()
+                    .zip(w)
+                    .filter(|(j, _)| local[**j] != usize::MAX)
+                    .map(|(j, w)| (local[*j], *w)),
+            );
             row.sort_by_key(|e| e.0);
             cols.extend(row.iter().map(|e| e.0));
             weights.extend(row.iter().map(|e| e.1));

@@ -172,11 +172,12 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// `w ← (I − V Vᵀ) w` by classical Gram-Schmidt, repeated once when the first pass left less
 /// than 1/√2 of the norm (Daniel, Gragg, Kaufman & Stewart's criterion), `V` the first `cols`
-/// columns of the column-major basis `v` (n rows); `h` is scratch of length ≥ cols.
-fn orthogonalize_against(v: &[f64], n: usize, cols: usize, w: &mut [f64], h: &mut [f64]) {
+/// columns of the column-major basis `v` (n rows); `h` is scratch of length ≥ cols. Returns
+/// `‖w‖²` of the result (`dot(w, w)`, computed once: the callers need it next).
+fn orthogonalize_against(v: &[f64], n: usize, cols: usize, w: &mut [f64], h: &mut [f64]) -> f64 {
     use faer::linalg::matmul::matmul;
     if cols == 0 {
-        return;
+        return dot(w, w);
     }
     let basis = MatRef::from_column_major_slice(&v[..n * cols], n, cols);
     let mut norm_sq = dot(w, w);
@@ -198,10 +199,11 @@ fn orthogonalize_against(v: &[f64], n: usize, cols: usize, w: &mut [f64], h: &mu
         matmul(wm, faer::Accum::Add, basis, hr, -1.0, Par::Seq);
         let after = dot(w, w);
         if after > 0.5 * norm_sq {
-            break;
+            return after;
         }
         norm_sq = after;
     }
+    norm_sq
 }
 
 /// The `nev` largest eigenpairs of `M = D^{-1/2} W D^{-1/2}` by Lanczos with full
@@ -223,7 +225,10 @@ fn lanczos_largest(
     let n = op.nodes();
     let m_max = n.min((12 * nev + 100).max(300));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut v = vec![0.0f64; n * (m_max + 1)];
+    // The basis grows a column per step (reserved for all m_max + 1, filled as it grows: the
+    // steps taken are usually far fewer than the cap, and untouched memory is never zeroed).
+    let mut v: Vec<f64> = Vec::with_capacity(n * (m_max + 1));
+    v.resize(n, 0.0);
     let mut h = vec![0.0f64; m_max + 1];
     let random_unit = |v: &mut [f64], cols: usize, h: &mut [f64], rng: &mut ChaCha8Rng| -> bool {
         let (basis, rest) = v.split_at_mut(n * cols);
@@ -231,8 +236,7 @@ fn lanczos_largest(
         for x in w.iter_mut() {
             *x = rng.random::<f64>() - 0.5;
         }
-        orthogonalize_against(basis, n, cols, w, h);
-        let norm = dot(w, w).sqrt();
+        let norm = orthogonalize_against(basis, n, cols, w, h).sqrt();
         if norm <= 1e-8 {
             return false;
         }
@@ -262,8 +266,8 @@ fn lanczos_largest(
                 *x -= b * vp;
             }
         }
-        orthogonalize_against(&v, n, j + 1, &mut w, &mut h);
-        let b = dot(&w, &w).sqrt();
+        let b = orthogonalize_against(&v, n, j + 1, &mut w, &mut h).sqrt();
+        v.resize((j + 2) * n, 0.0);
         let exhausted = if b > 1e-10 {
             beta.push(b);
             for (dst, x) in v[(j + 1) * n..(j + 2) * n].iter_mut().zip(&w) {
