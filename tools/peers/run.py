@@ -714,7 +714,7 @@ def main():
         elif name == "spectral":
             got, more = task_spectral(args.data, args.runs, info)
             notes.extend(f"spectral: {m}" for m in more)
-            notes.append(f"spectral: asfm_segment::split_component vs the stage's own labels: "
+            notes.append(f"spectral: asfm_segment::split_component vs the stage's spectral labels (steps 3-4): "
                          f"ARI {info['ari_component_vs_stage']:.3f}; component {info['component']} of "
                          f"{info['components']}; asfm's parts (k = {info['k']}): Lanczos embedding "
                          f"{info.get('eigen_s', float('nan')) * 1e3:.1f} ms, k-means ({info.get('kmeans_restarts', 10)} restarts) "

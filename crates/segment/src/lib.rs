@@ -25,6 +25,15 @@
 //!    also tried.
 //! 4. *Over-segmentation*: `k` defaults to 22 (the seed's NMC value; the pipeline sets 10 for
 //!    a fly-by); `k = "auto"` picks the eigengap.
+//! 5. *Refinement by k-motions* (ours, [`Refine::Motions`], with cameras and a rayspace): a
+//!    rigid motion per segment and frame is fitted (Procrustes on the rayspace estimates, then
+//!    triangulation, a joint smooth correction and resection on the reprojection error), every
+//!    point is triangulated as static in its own and its nearest segments' moving frames
+//!    (eqs. 3-4 with the cameras composed with the motion), and a point its own segment does
+//!    not explain (χ² test against the pixel noise, estimated from the main body) moves to the
+//!    segment whose residual is lower by more than the noise allows (a margin `z²` with
+//!    `P ≤ α` whatever the two models' difference); the main body's motion is the identity.
+//!    Rounds of reassignment and refits until nothing moves ([`refine_labels`]).
 //!
 //! **Our choices** where the seed is silent (see `docs/method/segment.md`):
 //! - The graph is sparse: the union of every point's [`Params::neighbours`] nearest lists.
@@ -50,6 +59,11 @@
 //! - LSA works on complete tracks; points with missing sightings stay unlabeled in LSA mode.
 //!   The tracks are centred per row and lifted by a constant row, so that the image offset
 //!   shared by all tracks is not a direction common to every body's subspace.
+//! - The refinement exists because the rigidity affinity sees the rayspace's 3D estimates of
+//!   moving points (median error 0.07 units on the default NMC, 0.25 on the fly-by), which
+//!   blur adjacent arm parts, while the tracks are good to the pixel noise: over sim seeds 1–5
+//!   × segment seeds 1–4 it raises the purity from 0.982 to 0.993 (NMC) and from 0.955 to
+//!   0.988 (fly-by); see `docs/method/segment.md`, section 4.
 //!
 //! **The steps, public**: [`run`] is [`affinity_graph`] (main body and the sparse affinity
 //! graph, an [`AffinityGraph`]) followed by [`spectral_labels`] (its [`Component`]s with their
@@ -57,14 +71,16 @@
 //! [`split_component`]); [`spectral_embedding`] gives the eigenpairs one split clusters and
 //! [`AffinityGraph::edges_within`] a component's affinity matrix, [`kmeans_restarts`] the
 //! k-means restarts of one split with their starts. The peer benchmarks (`tools/peers`) hand
-//! that matrix and those starts to scikit-learn and time [`split_component`] on it.
+//! that matrix and those starts to scikit-learn and time [`split_component`] on it. With
+//! cameras, [`refine_labels`] (step 5) follows [`spectral_labels`].
 //!
 //! **Determinism**: all randomness comes from [`Params::seed`] (ChaCha8 for the eigensolver
 //! start and for every k-means restart, salted per component and restart); the affinity
 //! pairs run on rayon, each pair computed once and bit-identical from either side, and the
 //! neighbour sets are order-independent selections; eigensolvers run sequentially; k-means
-//! restarts run in parallel and the first of lowest inertia wins. The labels are the same on
-//! any thread count.
+//! restarts run in parallel and the first of lowest inertia wins; the refinement fits each
+//! segment's motion inside one rayon task and decides every point from the same motions. The
+//! labels are the same on any thread count.
 //!
 //! ```
 //! use asfm_segment::{run, AffinityKind, Input, Params, SegmentCount};
@@ -87,9 +103,10 @@ mod graph;
 mod kmeans;
 mod lsa;
 pub mod params;
+mod refine;
 mod spectral;
 
-pub use params::{AffinityKind, AutoWord, MainBody, Method, Params, SegmentCount};
+pub use params::{AffinityKind, AutoWord, MainBody, Method, Params, Refine, SegmentCount};
 
 use asfm_types::{Observations, Progress, RaySpace, RayStatus, Segmentation};
 use rayon::prelude::*;
@@ -97,8 +114,9 @@ use spectral::Split;
 
 /// Bump when the output changes for the same input (2: filtered Lanczos and our own k-means
 /// replace the subspace iteration and linfa's k-means; 3: the fallback when Lanczos does not
-/// converge is the block Chebyshev subspace iteration of `block.rs`).
-pub const STAGE_VERSION: u32 = 3;
+/// converge is the block Chebyshev subspace iteration of `block.rs`; 4: the k-motions
+/// refinement of the labels, [`Refine::Motions`]).
+pub const STAGE_VERSION: u32 = 4;
 
 /// The artifacts the segment stage reads.
 #[derive(Debug, Clone, Copy)]
@@ -145,9 +163,14 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
     let graph = build_affinity_graph(input, params, affinity)?;
     progress.advance(1);
     let labels = spectral_labels(&graph, params)?;
-    progress.advance(2);
+    progress.advance(1);
+    let main = graph.has_main_body().then_some(0);
+    let (labels, has_main) = match refine_step(input, params, &labels, main)? {
+        Some(r) => (r.labels, r.has_main_body),
+        None => (labels, graph.has_main_body()),
+    };
+    progress.advance(1);
     progress.finish();
-    let has_main = graph.has_main_body();
     let method_name = match params.method {
         Method::Kmeans => "spectral_kmeans",
         Method::RecursiveNcut => "recursive_ncut",
@@ -161,12 +184,106 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
         SegmentCount::Fixed(k) => k.to_string(),
         SegmentCount::Auto(_) => "auto".into(),
     };
+    let refine_name = match (params.refine, input.observations.cameras.is_some()) {
+        (Refine::Motions, true) if input.rayspace.is_some() => " refine=motions",
+        _ => "",
+    };
     Ok(Segmentation {
         segments: labels.iter().flatten().max().map_or(0, |m| m + 1),
         labels,
         main_body: has_main.then_some(0),
-        method: format!("{method_name}:{affinity_name} k={k_name}"),
+        method: format!("{method_name}:{affinity_name} k={k_name}{refine_name}"),
     })
+}
+
+/// What [`refine_labels`] did (step 5 of [`run`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refinement {
+    /// The refined labels, one per point: the main body 0 (when it keeps points), the other
+    /// segments renumbered `1..` (or `0..`) by their smallest point, empty segments dropped.
+    pub labels: Vec<Option<usize>>,
+    /// Whether segment 0 of `labels` is the main body.
+    pub has_main_body: bool,
+    /// Points moved in each round of reassignment (the last is 0 when it converged).
+    pub moves: Vec<usize>,
+    /// The pixel noise per coordinate the test used (estimated from the main body's static
+    /// residuals, or from every point's own residual without a main body), pixels.
+    pub sigma_px: f64,
+}
+
+/// Step 5 of [`run`] ([`Refine::Motions`], ours): refines `labels` (one per point, segments
+/// `0..`, `main_body` the main body's segment, whose motion is the identity) by k-motions
+/// reassignment with the 2D tracks and the known cameras. Needs the cameras and the rayspace
+/// (its estimates start the segments' motion fits); runs whatever [`Params::refine`] says.
+pub fn refine_labels(
+    input: &Input<'_>,
+    params: &Params,
+    labels: &[Option<usize>],
+    main_body: Option<usize>,
+) -> Result<Refinement, Error> {
+    params.validate()?;
+    let obs = input.observations;
+    let (Some(cams), Some(rs)) = (obs.cameras.as_deref(), input.rayspace) else {
+        return Err(Error::InvalidInput {
+            what: "the refinement needs the cameras and the rayspace".into(),
+        });
+    };
+    if labels.len() != obs.points() || rs.points.len() != obs.points() {
+        return Err(Error::InvalidInput {
+            what: format!(
+                "{} labels and {} rayspace points for {} points",
+                labels.len(),
+                rs.points.len(),
+                obs.points()
+            ),
+        });
+    }
+    if cams.len() != obs.frames() {
+        return Err(Error::InvalidInput {
+            what: format!("{} cameras for {} frames", cams.len(), obs.frames()),
+        });
+    }
+    let segments = labels.iter().flatten().max().map_or(0, |m| m + 1);
+    if let Some(m) = main_body
+        && m >= segments
+    {
+        return Err(Error::InvalidInput {
+            what: format!("main body segment {m} of {segments} segments"),
+        });
+    }
+    let scene = refine::Scene::new(obs, cams, rs);
+    let r = refine::refine(
+        &scene,
+        labels,
+        main_body,
+        params.refine_rounds,
+        params.refine_alpha,
+        params.min_common_frames,
+        params.refine_candidates,
+    );
+    Ok(Refinement {
+        labels: r.labels,
+        has_main_body: r.has_main_body,
+        moves: r.moves,
+        sigma_px: r.sigma_px,
+    })
+}
+
+/// [`refine_labels`] when [`Params::refine`] asks for it and the input allows it.
+fn refine_step(
+    input: &Input<'_>,
+    params: &Params,
+    labels: &[Option<usize>],
+    main_body: Option<usize>,
+) -> Result<Option<Refinement>, Error> {
+    if params.refine == Refine::Off
+        || input.rayspace.is_none()
+        || input.observations.cameras.is_none()
+        || labels.iter().all(Option::is_none)
+    {
+        return Ok(None);
+    }
+    refine_labels(input, params, labels, main_body).map(Some)
 }
 
 /// The affinity graph the stage clusters (steps 1-2 of [`run`]): which points are the main

@@ -76,6 +76,20 @@ pub enum MainBody {
     Off,
 }
 
+/// Whether the spectral labels are refined with the 2D observations (step 5 of the stage;
+/// ours, the seed is silent).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Refine {
+    /// k-motions reassignment when the cameras and the rayspace are known (skipped
+    /// otherwise): a rigid motion per segment and frame, every point triangulated as static in
+    /// each segment's moving frame, moved to the segment whose reprojection residual is lower
+    /// by more than the pixel noise allows (see `docs/method/segment.md`).
+    Motions,
+    /// The spectral labels as they are.
+    Off,
+}
+
 /// Parameters of the segment stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -142,6 +156,21 @@ pub struct Params {
     /// ones Lanczos on the sparse operator (Chebyshev-filtered subspace iteration if Lanczos
     /// does not converge). Default 400, range ≥ 1.
     pub dense_eigen_max: usize,
+    /// Refinement of the spectral labels by the points' reprojection errors under each
+    /// segment's fitted motion. Default `motions` (it runs only with cameras and a rayspace).
+    pub refine: Refine,
+    /// Refinement: at most this many rounds of reassignment (each followed by refits of the
+    /// segments that changed); stops earlier when no point moves. Default 5, range ≥ 1.
+    pub refine_rounds: usize,
+    /// Refinement: the probability, per point and round, that a point of a segment moves to
+    /// another one by chance (the pixel noise alone), whatever the difference of the two
+    /// segments' motions; shared among the candidate segments (Bonferroni). Default 1e-3,
+    /// range (0, 0.5).
+    pub refine_alpha: f64,
+    /// Refinement: a point is tested against this many other segments, the nearest to it
+    /// (smallest distance between its rayspace estimate and a member's in one frame, at its
+    /// first, middle and last sightings). Default 3, range ≥ 1.
+    pub refine_candidates: usize,
     /// Seed of the k-means restarts and of the partial eigensolver's start vector. Default 1.
     pub seed: u64,
 }
@@ -169,6 +198,10 @@ impl Default for Params {
             kmeans_max_iterations: 100,
             ncut_max: 0.1,
             dense_eigen_max: 400,
+            refine: Refine::Motions,
+            refine_rounds: 5,
+            refine_alpha: 1e-3,
+            refine_candidates: 3,
             seed: 1,
         }
     }
@@ -242,6 +275,18 @@ impl Params {
         }
         if self.dense_eigen_max == 0 {
             return Err(bad("dense_eigen_max", "must be at least 1"));
+        }
+        if self.refine_candidates == 0 {
+            return Err(bad("refine_candidates", "must be at least 1"));
+        }
+        if self.refine_rounds == 0 {
+            return Err(bad("refine_rounds", "must be at least 1"));
+        }
+        if !(self.refine_alpha > 0.0 && self.refine_alpha < 0.5) {
+            return Err(bad(
+                "refine_alpha",
+                format!("must be in (0, 0.5), is {}", self.refine_alpha),
+            ));
         }
         Ok(())
     }

@@ -21,11 +21,28 @@ fn public_steps_rebuild_the_stage_labels() {
         observations: &sim.observations,
         rayspace: Some(&rs),
     };
+    // The spectral steps alone (the refinement, step 5, is checked below).
     let params = Params {
         k: SegmentCount::Fixed(8),
+        refine: asfm_segment::Refine::Off,
         ..Params::default()
     };
     let seg = asfm_segment::run(&input, &params, &NoProgress).unwrap();
+    let refined = asfm_segment::run(
+        &input,
+        &Params {
+            refine: asfm_segment::Refine::Motions,
+            ..params.clone()
+        },
+        &NoProgress,
+    )
+    .unwrap();
+    let step5 = asfm_segment::refine_labels(&input, &params, &seg.labels, seg.main_body).unwrap();
+    assert_eq!(
+        step5.labels, refined.labels,
+        "refine_labels after spectral_labels is the stage"
+    );
+    assert_eq!(refined.main_body.is_some(), step5.has_main_body);
     let graph = affinity_graph(&input, &params).unwrap();
     assert_eq!(graph.points(), 400);
     assert!(graph.has_main_body() && graph.edge_count() > 0);

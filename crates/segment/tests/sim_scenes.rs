@@ -48,14 +48,18 @@ fn check(route: asfm_sim::Route, k: usize) {
         s.main_precision >= 0.99 && s.main_recall >= 0.99,
         "{route:?}: main body {s:?}"
     );
-    assert_eq!(
-        seg.segments, k,
+    // The refinement may empty a segment (its points all go to better ones), never add one.
+    assert!(
+        seg.segments <= k && seg.segments + 2 >= k,
         "{route:?}: {} segments for k = {k}",
         seg.segments
     );
 
-    // The whole chain with the real rayspace stage (reported; see the crate docs for why the
-    // main body's precision is bounded by the rayspace's stationarity test).
+    // The whole chain with the real rayspace stage and the refinement (step 5). Measured at
+    // the default seeds (rayspace at HEAD, 14 Dec 00:00 UTC): NMC purity 0.9835, main body
+    // 0.9935 / 0.9978; fly-by 0.9941, 0.9940 / 1.0000. Before the refinement the NMC purity
+    // was 0.957 here. The main body's precision is bounded by the rayspace's stationary
+    // flags (points the identity explains as well as their own part stay).
     let rs = rayspace(obs);
     let seg = run(
         &Input {
@@ -75,13 +79,14 @@ fn check(route: asfm_sim::Route, k: usize) {
     );
     println!("{route:?} asfm_rayspace: {s:?}");
     assert!(
-        s.purity >= 0.85,
-        "{route:?} with asfm_rayspace: purity {:.4} ({s:?})",
+        s.purity >= 0.98,
+        "{route:?} with asfm_rayspace: purity {:.4} < 0.98 ({s:?})",
         s.purity
     );
-    // The main body's recall here is the rayspace stage's stationary recall, whose own
-    // integration test floors it at 0.98 on the fly-by (0.988 at this seed).
-    assert!(s.main_recall >= 0.98, "{route:?} with asfm_rayspace: {s:?}");
+    assert!(
+        s.main_precision >= 0.99 && s.main_recall >= 0.99,
+        "{route:?} with asfm_rayspace: main body {s:?}"
+    );
 }
 
 #[test]

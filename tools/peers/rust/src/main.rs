@@ -21,6 +21,7 @@
 //!
 //! Results go to `<out>/asfm.json`; `run.py` reads it and prints the table.
 
+mod fingerprint;
 mod lowrank;
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -32,11 +33,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Command-line options: `--out DIR` (default `tools/peers/data`), `--runs N` (default 5),
-/// `--only TASK[,TASK]` (svd, spectral, rigid, lowrank).
+/// `--only TASK[,TASK]` (svd, spectral, rigid, lowrank); `--fingerprint DIR` prints the
+/// segment stage's fingerprint instead (see [`fingerprint`]).
 struct Options {
     out: PathBuf,
     runs: usize,
     only: Option<Vec<String>>,
+    fingerprint: Option<PathBuf>,
 }
 
 fn parse_args() -> Result<Options> {
@@ -44,6 +47,7 @@ fn parse_args() -> Result<Options> {
         out: PathBuf::from("tools/peers/data"),
         runs: 5,
         only: None,
+        fingerprint: None,
     };
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -68,11 +72,19 @@ fn parse_args() -> Result<Options> {
                         .collect(),
                 )
             }
+            "--fingerprint" => {
+                opts.fingerprint = Some(PathBuf::from(
+                    args.next().context("--fingerprint needs a folder")?,
+                ))
+            }
             "-h" | "--help" => {
                 println!(
                     "asfm-peers [--out DIR] [--runs N] [--only svd,spectral,rigid,lowrank]\n\
                      Exports the peer-benchmark data to DIR (default tools/peers/data) and\n\
-                     writes asfm's timings to DIR/asfm.json."
+                     writes asfm's timings to DIR/asfm.json.\n\
+                     asfm-peers --fingerprint DIR: prints hashes of the segment stage's\n\
+                     labels, embeddings and k-means runs on several scenes and seeds (the\n\
+                     scenes' rayspaces cached in DIR), to diff two builds."
                 );
                 std::process::exit(0);
             }
@@ -268,8 +280,9 @@ fn task_svd(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
 }
 
 /// The segment stage's spectral problem on its largest affinity component: the stage's
-/// affinity graph, that component (points, share of k, seed), its index, and the stage's own
-/// labels of its points.
+/// affinity graph, that component (points, share of k, seed), its index, and the labels the
+/// stage's spectral step (`asfm_segment::spectral_labels`, steps 3-4, before the refinement
+/// of step 5) gives its points.
 struct SpectralProblem {
     graph: asfm_segment::AffinityGraph,
     component: asfm_segment::Component,
@@ -287,8 +300,8 @@ fn spectral_problem(
         observations: obs,
         rayspace: Some(rayspace),
     };
-    let seg = asfm_segment::run(&input, params, &NoProgress).map_err(|e| anyhow!("{e}"))?;
     let graph = asfm_segment::affinity_graph(&input, params).map_err(|e| anyhow!("{e}"))?;
+    let spectral = asfm_segment::spectral_labels(&graph, params).map_err(|e| anyhow!("{e}"))?;
     let components = graph.components(params);
     let (index, component) = components
         .iter()
@@ -298,7 +311,7 @@ fn spectral_problem(
     let stage_labels = component
         .points
         .iter()
-        .map(|&p| seg.labels[p].unwrap_or(usize::MAX))
+        .map(|&p| spectral[p].unwrap_or(usize::MAX))
         .collect();
     Ok(SpectralProblem {
         component: component.clone(),
@@ -389,7 +402,7 @@ fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
     let (t_true, labels_true) = time_median(runs, || {
         asfm_segment::split_component(graph, &comp_true, &params).map_err(|e| anyhow!("{e}"))
     })?;
-    // the stage's own labels on these nodes: split_component is the stage's step
+    // the stage's spectral labels on these nodes: split_component is the stage's step
     let ari_stage = adjusted_rand_index(&labels, &sp.stage_labels);
     let truth: Vec<usize> = nodes
         .iter()
@@ -648,6 +661,9 @@ fn task_lowrank(dir: &Path, runs: usize) -> Result<Value> {
 
 fn main() -> Result<()> {
     let opts = parse_args()?;
+    if let Some(dir) = &opts.fingerprint {
+        return fingerprint::run(dir);
+    }
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("creating {}", opts.out.display()))?;
     let wants = |t: &str| opts.only.as_ref().is_none_or(|o| o.iter().any(|x| x == t));
@@ -706,9 +722,10 @@ mod tests {
         assert!(adjusted_rand_index(&a, &b).abs() < 0.05);
     }
 
-    /// The component split the benchmark times is the stage's own: the stage's labels of the
-    /// component's points are a relabelling of `split_component`'s (ARI 1), and the stage's
-    /// whole labelling is `spectral_labels` of `affinity_graph`.
+    /// The component split the benchmark times is the stage's own: the stage's spectral labels
+    /// of the component's points are a relabelling of `split_component`'s (ARI 1), and with the
+    /// refinement (step 5) off the stage's whole labelling is `spectral_labels` of
+    /// `affinity_graph`.
     #[test]
     fn split_component_is_the_segment_stage() {
         let sim = asfm_sim::Params {
@@ -725,8 +742,10 @@ mod tests {
             &NoProgress,
         )
         .unwrap();
+        // without the refinement (step 5) the stage's labels are its spectral step's
         let params = asfm_segment::Params {
             k: asfm_segment::SegmentCount::Fixed(8),
+            refine: asfm_segment::Refine::Off,
             ..asfm_segment::Params::default()
         };
         let sp = spectral_problem(&scene.observations, &rs, &params).unwrap();
