@@ -79,8 +79,9 @@ pub use process::merge_with;
 use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmentation};
 use serde::{Deserialize, Serialize};
 
-/// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 10;
+/// Bump when the output changes for the same input (11: a dissolved component's point goes to
+/// a moving component that explains it before the fixed main body).
+pub const STAGE_VERSION: u32 = 11;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]

@@ -631,8 +631,9 @@ fn refit_changed(
 
 /// The smallest moving component for which other components explain at least
 /// [`DISSOLVE_EXPLAINED_SHARE`] of its points at the noise level (`outlier_factor` ×
-/// `noise_px`) and within [`DISSOLVE_OWN_RATIO`] of its own score, with the moves that dissolve it (every point
-/// to its best other component; a point no other component covers is left unlabeled);
+/// `noise_px`) and within [`DISSOLVE_OWN_RATIO`] of its own score, with the moves that dissolve
+/// it (every point to its best other component, a moving one before the fixed main body when
+/// a moving one explains it; a point no other component covers is left unlabeled);
 /// `None` when there is none.
 fn redundant_component(
     comps: &[Component],
@@ -657,14 +658,31 @@ fn redundant_component(
         let options: Vec<Option<(asfm_types::Reassignment, bool)>> = members
             .par_iter()
             .map(|&(p, own_score)| {
-                let (to, best) = (0..comps.len())
+                let scores: Vec<(usize, crate::reassign::PointScore)> = (0..comps.len())
                     .filter(|&cj| cj != ci)
                     .filter_map(|cj| fitter.score_point(&comps[cj].body, p).map(|s| (cj, s)))
                     .filter(|(_, s)| s.coverage >= params.reassign_min_coverage)
-                    .min_by(|x, y| x.1.rms_px.total_cmp(&y.1.rms_px).then(x.0.cmp(&y.0)))?;
+                    .collect();
                 let own_rms = own_score.map_or(f64::INFINITY, |s| s.rms_px);
-                let explained = best.rms_px <= params.reassign_outlier_factor * noise_px
-                    && best.rms_px <= DISSOLVE_OWN_RATIO * own_rms;
+                let explains = |s: &crate::reassign::PointScore| {
+                    s.rms_px <= params.reassign_outlier_factor * noise_px
+                        && s.rms_px <= DISSOLVE_OWN_RATIO * own_rms
+                };
+                let lowest = |moving_only: bool| {
+                    scores
+                        .iter()
+                        .filter(|(cj, _)| !(moving_only && comps[*cj].fixed))
+                        .min_by(|x, y| x.1.rms_px.total_cmp(&y.1.rms_px).then(x.0.cmp(&y.0)))
+                        .copied()
+                };
+                // The fixed main body's zero motion explains a point that barely moves (near
+                // its part's hinge) as well as that point's own part does; the point comes
+                // from a moving component, so a moving component that explains it keeps it.
+                let (to, best) = match (lowest(false)?, lowest(true)) {
+                    (best, Some(moving)) if comps[best.0].fixed && explains(&moving.1) => moving,
+                    (best, _) => best,
+                };
+                let explained = explains(&best);
                 Some((
                     asfm_types::Reassignment {
                         round: round as u32,
