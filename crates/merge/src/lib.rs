@@ -80,8 +80,9 @@ use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmenta
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input (11: a dissolved component's point goes to
-/// a moving component that explains it before the fixed main body).
-pub const STAGE_VERSION: u32 = 11;
+/// a moving component that explains it before the fixed main body; 12: the dissolving test
+/// compares with the component's own residuals corrected for its motion's degrees of freedom).
+pub const STAGE_VERSION: u32 = 12;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]

@@ -629,10 +629,32 @@ fn refit_changed(
     true
 }
 
+/// How much a moving body's own residuals are deflated by fitting its motion: its 2 S pixel
+/// residuals of S sightings spend 6 per frame on the motion, so their RMS is about
+/// `sqrt((2S − 6F) / 2S)` of the noise. A small component (a few points at a joint) fits
+/// its own points well below the noise, and compared with that, other components that
+/// explain the points at the noise level would look worse than they are. 1 without the count
+/// (an artifact from before `residual_count`), +∞ when the motion has as many parameters as
+/// residuals.
+fn motion_dof_inflation(body: &RigidBody) -> f64 {
+    let steps = body.frames.len().saturating_sub(1);
+    let Some(pixel_residuals) = body.residual_count.checked_sub(6 * steps) else {
+        return 1.0;
+    };
+    if body.residual_count == 0 {
+        return 1.0;
+    }
+    let motion = 6 * body.frames.len();
+    if pixel_residuals <= motion {
+        return f64::INFINITY;
+    }
+    (pixel_residuals as f64 / (pixel_residuals - motion) as f64).sqrt()
+}
+
 /// The smallest moving component for which other components explain at least
 /// [`DISSOLVE_EXPLAINED_SHARE`] of its points at the noise level (`outlier_factor` ×
-/// `noise_px`) and within [`DISSOLVE_OWN_RATIO`] of its own score, with the moves that dissolve
-/// it (every point to its best other component, a moving one before the fixed main body when
+/// `noise_px`) and within [`DISSOLVE_OWN_RATIO`] of its own score (corrected by
+/// [`motion_dof_inflation`]), with the moves that dissolve it (every point to its best other component, a moving one before the fixed main body when
 /// a moving one explains it; a point no other component covers is left unlabeled);
 /// `None` when there is none.
 fn redundant_component(
@@ -655,6 +677,7 @@ fn redundant_component(
             .filter(|((c, _), _)| *c == ci)
             .map(|((_, p), s)| (*p, *s))
             .collect();
+        let own_inflation = motion_dof_inflation(&comps[ci].body);
         let options: Vec<Option<(asfm_types::Reassignment, bool)>> = members
             .par_iter()
             .map(|&(p, own_score)| {
@@ -663,7 +686,7 @@ fn redundant_component(
                     .filter_map(|cj| fitter.score_point(&comps[cj].body, p).map(|s| (cj, s)))
                     .filter(|(_, s)| s.coverage >= params.reassign_min_coverage)
                     .collect();
-                let own_rms = own_score.map_or(f64::INFINITY, |s| s.rms_px);
+                let own_rms = own_score.map_or(f64::INFINITY, |s| s.rms_px) * own_inflation;
                 let explains = |s: &crate::reassign::PointScore| {
                     s.rms_px <= params.reassign_outlier_factor * noise_px
                         && s.rms_px <= DISSOLVE_OWN_RATIO * own_rms
@@ -705,4 +728,44 @@ fn redundant_component(
         }
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn body(frames: usize, sightings: usize) -> RigidBody {
+        RigidBody {
+            segment: 0,
+            frames: (0..frames).collect(),
+            w_from_body: Vec::new(),
+            points: Vec::new(),
+            shape_in_body: Vec::new(),
+            inlier: Vec::new(),
+            point_rms_px: Vec::new(),
+            cost: 0.0,
+            reprojection_rms_px: 0.0,
+            smoothness_weight: 0.0,
+            iterations: 0,
+            rejected_sightings: Vec::new(),
+            residual_count: if sightings == 0 {
+                0
+            } else {
+                2 * sightings + 6 * (frames - 1)
+            },
+        }
+    }
+
+    #[test]
+    fn motion_dof_inflation_undoes_the_motion_fit() {
+        // 8 points in 46 frames: 368 sightings, 736 pixel residuals, 276 motion parameters.
+        let expected = (736.0f64 / (736.0 - 276.0)).sqrt();
+        assert!((motion_dof_inflation(&body(46, 368)) - expected).abs() < 1e-12);
+        // A large body is hardly deflated.
+        assert!(motion_dof_inflation(&body(100, 40_000)) < 1.004);
+        // As many motion parameters as residuals: nothing the body explains counts.
+        assert_eq!(motion_dof_inflation(&body(10, 30)), f64::INFINITY);
+        // No count recorded: no correction.
+        assert_eq!(motion_dof_inflation(&body(10, 0)), 1.0);
+    }
 }
