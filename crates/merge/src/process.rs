@@ -638,12 +638,13 @@ fn refit_changed(
 /// residuals.
 fn motion_dof_inflation(body: &RigidBody) -> f64 {
     let steps = body.frames.len().saturating_sub(1);
-    let Some(pixel_residuals) = body.residual_count.checked_sub(6 * steps) else {
+    let Some(pixel_residuals) = body
+        .residual_count
+        .checked_sub(6 * steps)
+        .filter(|_| body.residual_count > 0)
+    else {
         return 1.0;
     };
-    if body.residual_count == 0 {
-        return 1.0;
-    }
     let motion = 6 * body.frames.len();
     if pixel_residuals <= motion {
         return f64::INFINITY;

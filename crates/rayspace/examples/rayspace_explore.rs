@@ -11,7 +11,7 @@
 //! moving instead, COMOVING=p for point p's co-moving image neighbours (RMS below 3σ),
 //! TRACK=p for its per-track χ² and motion test, PARTS=1 for every point's part and verdict.
 
-use asfm_rayspace::motion::{RigidShare, follows, rigid_share};
+use asfm_rayspace::motion::{RigidShare, follow_evidence, follows, rigid_share};
 use asfm_rayspace::triangulate::{Triangulation, triangulate};
 use asfm_rayspace::{Input, Params, Verdict, verdicts};
 use asfm_types::geom::{P3, V3};
@@ -175,9 +175,8 @@ fn main() {
         let sd = asfm_rayspace::triangulate::position_covariance(&x, &frames, cams, 0.5)
             .map_or(f64::NAN, |c| c.symmetric_eigen().eigenvalues.max().sqrt());
         let z = follows(own, &moving, params.noise_px);
-        // s: the sensitivity sqrt(m̂ᵀ N m̂)/σ, from z of a noise-free copy is not available;
-        // recompute from the motion directly.
-        let s = sensitivity(own, &moving, params.noise_px);
+        // s: the sensitivity sqrt(m̂ᵀ N_own m̂)/σ of the others' motion in own's track.
+        let s = follow_evidence(own, &moving, params.noise_px).s;
         let true_moving_near = near
             .iter()
             .filter(|&&(_, q)| truth.point_part[q] != root)
@@ -217,26 +216,4 @@ fn main() {
             );
         }
     }
-}
-
-fn sensitivity(own: &RigidShare, others: &[&RigidShare], noise_px: f64) -> f64 {
-    let Some(first) = others.first() else {
-        return 0.0;
-    };
-    let mut normal = first.normal.clone();
-    let mut rhs = first.rhs.clone();
-    for s in &others[1..] {
-        normal += &s.normal;
-        rhs += &s.rhs;
-    }
-    let eig = normal.symmetric_eigen();
-    let largest = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
-    let mut m = nalgebra::DVector::zeros(rhs.len());
-    for (i, &l) in eig.eigenvalues.iter().enumerate() {
-        if l > 1e-9 * largest {
-            let c = eig.eigenvectors.column(i);
-            m += c * (c.dot(&rhs) / l);
-        }
-    }
-    (&own.normal * &m).dot(&m).max(0.0).sqrt() / noise_px
 }

@@ -209,15 +209,9 @@ pub fn rigid_share(
 /// The joint statistic of a patch, `Λ = bᵀ N⁺ b / σ²` with `N = Σ N_i`, `b = Σ b_i`, and its
 /// degrees of freedom (the numerical rank of N: eigenvalues above 10⁻⁹ of the largest).
 pub fn patch_statistic(shares: &[&RigidShare], noise_px: f64) -> (f64, usize) {
-    let Some(first) = shares.first() else {
+    let Some((normal, rhs)) = pooled(shares) else {
         return (0.0, 0);
     };
-    let mut normal = first.normal.clone();
-    let mut rhs = first.rhs.clone();
-    for s in &shares[1..] {
-        normal += &s.normal;
-        rhs += &s.rhs;
-    }
     let eig = normal.symmetric_eigen();
     let largest = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
     if largest <= 0.0 {
@@ -305,15 +299,9 @@ pub fn follow_evidence(own: &RigidShare, others: &[&RigidShare], noise_px: f64) 
         s: 0.0,
         spread: 1.0,
     };
-    let Some(first) = others.first() else {
+    let Some((normal, rhs)) = pooled(others) else {
         return none;
     };
-    let mut normal = first.normal.clone();
-    let mut rhs = first.rhs.clone();
-    for s in &others[1..] {
-        normal += &s.normal;
-        rhs += &s.rhs;
-    }
     let eig = normal.symmetric_eigen();
     let motion = pseudo_apply(&eig, &rhs);
     let reach = &own.normal * &motion;
@@ -326,6 +314,18 @@ pub fn follow_evidence(own: &RigidShare, others: &[&RigidShare], noise_px: f64) 
         s: sensitivity.sqrt() / noise_px,
         spread: (1.0 + reach.dot(&pseudo_apply(&eig, &reach)) / sensitivity).sqrt(),
     }
+}
+
+/// `N = Σ N_i` and `b = Σ b_i` of a group of shares, summed in order; `None` for no shares.
+fn pooled(shares: &[&RigidShare]) -> Option<(DMatrix<f64>, DVector<f64>)> {
+    let (first, rest) = shares.split_first()?;
+    let mut normal = first.normal.clone();
+    let mut rhs = first.rhs.clone();
+    for s in rest {
+        normal += &s.normal;
+        rhs += &s.rhs;
+    }
+    Some((normal, rhs))
 }
 
 /// `N⁺ b` from the eigendecomposition of a symmetric positive semi-definite N (eigenvalues
