@@ -33,12 +33,20 @@ pub(crate) struct BlockOperator<'a> {
 }
 
 impl BlockOperator<'_> {
-    fn nodes(&self) -> usize {
+    pub(crate) fn nodes(&self) -> usize {
         self.row_ptr.len() - 1
     }
 
     /// `out = a (M x) + s x − prev` (`prev` optional) on `n × b` row-major blocks.
-    fn apply(&self, b: usize, x: &[f64], a: f64, s: f64, prev: Option<&[f64]>, out: &mut [f64]) {
+    pub(crate) fn apply(
+        &self,
+        b: usize,
+        x: &[f64],
+        a: f64,
+        s: f64,
+        prev: Option<&[f64]>,
+        out: &mut [f64],
+    ) {
         pulp::Arch::new().dispatch(Product {
             op: self,
             b,
@@ -77,25 +85,27 @@ impl pulp::WithSimd for Product<'_, '_> {
             prev,
             out,
         } = self;
-        // Columns in chunks of `W` held in registers; every entry is the same chain of
-        // fused multiply-adds in edge order (`mul_add` rounds once on every processor).
-        const W: usize = 16;
+        // Columns in chunks of 32, then 8, held in registers as four-wide lanes; every entry
+        // is the same chain of fused multiply-adds in edge order (`mul_add` rounds once on
+        // every processor).
         let mut acc = vec![0.0f64; b];
         for i in 0..op.nodes() {
             let r = op.row_ptr[i]..op.row_ptr[i + 1];
             let (cols, weights) = (&op.cols[r.clone()], &op.scaled[r]);
             let mut c0 = 0;
-            while c0 + W <= b {
-                let mut chunk = [0.0f64; W];
-                for (&j, &w) in cols.iter().zip(weights) {
-                    if let Some(xj) = x[j * b + c0..].first_chunk::<W>() {
-                        for t in 0..W {
-                            chunk[t] = w.mul_add(xj[t], chunk[t]);
-                        }
-                    }
+            while c0 + 32 <= b {
+                let chunk = chunk_sum::<8>(cols, weights, x, b, c0);
+                for (l, lane) in chunk.iter().enumerate() {
+                    acc[c0 + 4 * l..c0 + 4 * l + 4].copy_from_slice(lane);
                 }
-                acc[c0..c0 + W].copy_from_slice(&chunk);
-                c0 += W;
+                c0 += 32;
+            }
+            while c0 + 8 <= b {
+                let chunk = chunk_sum::<2>(cols, weights, x, b, c0);
+                for (l, lane) in chunk.iter().enumerate() {
+                    acc[c0 + 4 * l..c0 + 4 * l + 4].copy_from_slice(lane);
+                }
+                c0 += 8;
             }
             if c0 < b {
                 acc[c0..].fill(0.0);
@@ -123,6 +133,30 @@ impl pulp::WithSimd for Product<'_, '_> {
             }
         }
     }
+}
+
+/// `Σ_e w_e x_{j_e}[c0 .. c0 + 4 L]` over one row's edges, as `L` four-wide lanes.
+#[inline(always)]
+fn chunk_sum<const L: usize>(
+    cols: &[usize],
+    weights: &[f64],
+    x: &[f64],
+    b: usize,
+    c0: usize,
+) -> [[f64; 4]; L] {
+    let mut lanes = [[0.0f64; 4]; L];
+    for (&j, &w) in cols.iter().zip(weights) {
+        let xj = &x[j * b + c0..j * b + c0 + 4 * L];
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            *lane = [
+                w.mul_add(xj[4 * l], lane[0]),
+                w.mul_add(xj[4 * l + 1], lane[1]),
+                w.mul_add(xj[4 * l + 2], lane[2]),
+                w.mul_add(xj[4 * l + 3], lane[3]),
+            ];
+        }
+    }
+    lanes
 }
 
 fn view(x: &[f64], n: usize, b: usize) -> MatRef<'_, f64> {

@@ -16,8 +16,8 @@
 //!    [`Params::min_common_frames`] common frames get no affinity.
 //! 3. *Spectral clustering* on the normalized Laplacian `L = I − D^{-1/2} W D^{-1/2}`, per
 //!    connected component of the affinity graph: the k smallest eigenvectors (faer's dense
-//!    self-adjoint eigensolver for small components; for large ones Lanczos with full
-//!    re-orthogonalization on the sparse `D^{-1/2} W D^{-1/2}` through a polynomial filter,
+//!    self-adjoint eigensolver for small components; for large ones block Lanczos with full
+//!    re-orthogonalization on the sparse `D^{-1/2} W D^{-1/2}` through a Chebyshev filter,
 //!    its Ritz vectors from the same faer eigensolver, Chebyshev-filtered subspace iteration
 //!    as the fallback), rows
 //!    normalized, k-means with greedy k-means++ starts and restarts ([`Method::Kmeans`]); or
@@ -99,6 +99,7 @@
 
 mod affinity;
 mod block;
+mod block_lanczos;
 mod graph;
 mod kmeans;
 mod lsa;
@@ -115,8 +116,10 @@ use spectral::Split;
 /// Bump when the output changes for the same input (2: filtered Lanczos and our own k-means
 /// replace the subspace iteration and linfa's k-means; 3: the fallback when Lanczos does not
 /// converge is the block Chebyshev subspace iteration of `block.rs`; 4: the k-motions
-/// refinement of the labels, [`Refine::Motions`]).
-pub const STAGE_VERSION: u32 = 4;
+/// refinement of the labels, [`Refine::Motions`]; 5: block Lanczos on a Chebyshev filter
+/// replaces single-vector Lanczos: the eigenvectors agree to the 1e-8 residual tolerance, not
+/// bit for bit, and the labels were unchanged on every scene `asfm-peers --fingerprint` checks).
+pub const STAGE_VERSION: u32 = 5;
 
 /// The artifacts the segment stage reads.
 #[derive(Debug, Clone, Copy)]

@@ -4,37 +4,22 @@
 //! With `W` the affinity and `D = diag(Σ_j w_ij)`, the normalized Laplacian is
 //! `L = I − D^{-1/2} W D^{-1/2}`, eigenvalues in `[0, 2]`, `L (D^{1/2} 1) = 0`. Its smallest
 //! eigenvectors are the largest of `M = D^{-1/2} W D^{-1/2}` (eigenvalues `θ = 1 − λ`). Large
-//! components use Lanczos with full re-orthogonalization on the filtered sparse operator
-//! `p(M) = ((I + M)/2)^4` (monotone on `[−1, 1]`, so the same eigenvectors in the same order,
-//! with the relative gaps at the top widened: about 80 Lanczos steps instead of 130 for the
-//! default scene's 21 vectors). There is no restart: the basis grows until the wanted Ritz
-//! pairs' residuals `β_m |s_{m,i}|` are small, checked with an O(m²) QL sweep of the
-//! tridiagonal; the Ritz vectors come from faer's dense self-adjoint eigensolver on `T_m`,
-//! and are accepted when their true residuals `‖M x − θ x‖` are below 1e-8. If that does not
-//! converge within its basis cap, the block Chebyshev-filtered subspace iteration of
-//! `block.rs` (Zhou & Saad 2007) takes over; small components use the dense solver on
-//! `L`. (faer's Krylov-Schur `partial_self_adjoint_eigen` hung on these graphs: its
+//! components use block Lanczos on a Chebyshev-filtered `M` (`block_lanczos.rs`); if that does
+//! not converge within its basis cap, the block Chebyshev-filtered subspace iteration of
+//! `block.rs` (Zhou & Saad 2007) takes over; small components use the dense solver on `L`.
+//! (faer's Krylov-Schur `partial_self_adjoint_eigen` hung on these graphs: its
 //! re-orthogonalization loop never ends when the Krylov space becomes invariant; our Lanczos
-//! continues from a fresh random vector then.) Everything runs sequentially
-//! (`Par::Seq`) or per-column/per-restart on rayon with fixed reductions, so the result does
-//! not depend on the rayon thread count.
-//!
-//! Single-vector Lanczos cannot see more than one copy of an exactly repeated eigenvalue
-//! before its Krylov space is exhausted; exact repeats of the wanted eigenvalues need exact
-//! graph symmetries (disconnected pieces are split off before), which weighted affinities of
-//! noisy data do not have.
+//! continues from a fresh random vector then.) Everything runs sequentially (`Par::Seq`) or
+//! per-column/per-restart on rayon with fixed reductions, so the result does not depend on the
+//! rayon thread count.
 
 use crate::Error;
 use crate::block;
+use crate::block_lanczos;
 use crate::graph::Graph;
 use crate::kmeans;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::{Mat, MatRef, Par};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
-/// Eigenvalues (ascending) and the eigenvectors as columns.
-type Eigenpairs = (Vec<f64>, Mat<f64>);
 
 /// The two sides of a cut (node lists, increasing) and its Ncut value.
 type TwoWayCut = (Vec<usize>, Vec<usize>, f64);
@@ -59,16 +44,23 @@ pub(crate) fn smallest_eigen(
         return Ok((Vec::new(), Mat::zeros(n, 0)));
     }
     if n > dense_max && n > 2 * nev + 16 {
-        let op = NormalizedAffinity::new(graph, &inv_sqrt_degree);
-        if let Some(found) = lanczos_largest(&op, nev, seed)? {
-            return Ok(found);
+        let (row_ptr, cols, weights) = graph.csr();
+        let mut scaled = Vec::with_capacity(weights.len());
+        for i in 0..n {
+            for e in row_ptr[i]..row_ptr[i + 1] {
+                scaled.push(weights[e] * inv_sqrt_degree[i] * inv_sqrt_degree[cols[e]]);
+            }
         }
-        let block_op = block::BlockOperator {
-            row_ptr: op.row_ptr,
-            cols: op.cols,
-            scaled: &op.scaled,
+        let op = block::BlockOperator {
+            row_ptr,
+            cols,
+            scaled: &scaled,
         };
-        if let Some((theta, vecs)) = block::largest(&block_op, nev, seed, 1e-8)? {
+        let found = match block_lanczos::largest(&op, nev, seed)? {
+            Some(found) => Some(found),
+            None => block::largest(&op, nev, seed, 1e-8)?,
+        };
+        if let Some((theta, vecs)) = found {
             let lambdas = theta.iter().map(|t| (1.0 - t).max(0.0)).collect();
             return Ok((lambdas, vecs));
         }
@@ -96,351 +88,8 @@ pub(crate) fn smallest_eigen(
     Ok((lambdas, vecs.subcols(0, nev).to_owned()))
 }
 
-/// `M = D^{-1/2} W D^{-1/2}` in compressed rows (the graph's pattern, scaled weights).
-struct NormalizedAffinity<'a> {
-    row_ptr: &'a [usize],
-    cols: &'a [usize],
-    scaled: Vec<f64>,
-}
-
-impl<'a> NormalizedAffinity<'a> {
-    fn new(graph: &'a Graph, inv_sqrt_degree: &[f64]) -> Self {
-        let (row_ptr, cols, weights) = graph.csr();
-        let mut scaled = Vec::with_capacity(weights.len());
-        for i in 0..graph.nodes() {
-            for e in row_ptr[i]..row_ptr[i + 1] {
-                scaled.push(weights[e] * inv_sqrt_degree[i] * inv_sqrt_degree[cols[e]]);
-            }
-        }
-        Self {
-            row_ptr,
-            cols,
-            scaled,
-        }
-    }
-
-    fn nodes(&self) -> usize {
-        self.row_ptr.len() - 1
-    }
-
-    /// `y = M x`, row by row in a fixed order (four partial sums per row, for speed; the
-    /// order is the same on every call and thread count).
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        for (i, yi) in y.iter_mut().enumerate() {
-            let r = self.row_ptr[i]..self.row_ptr[i + 1];
-            let cols = &self.cols[r.clone()];
-            let w = &self.scaled[r];
-            let mut acc = [0.0f64; 4];
-            let mut c4 = cols.chunks_exact(4);
-            let mut w4 = w.chunks_exact(4);
-            for (c, w) in c4.by_ref().zip(w4.by_ref()) {
-                for l in 0..4 {
-                    acc[l] += w[l] * x[c[l]];
-                }
-            }
-            let mut tail = 0.0;
-            for (&j, &wj) in c4.remainder().iter().zip(w4.remainder()) {
-                tail += wj * x[j];
-            }
-            *yi = (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail;
-        }
-    }
-}
-
-impl NormalizedAffinity<'_> {
-    /// `y = p(M) x` with the filter `p(θ) = ((1 + θ)/2)^q`, `q` = [`FILTER_DEGREE`]: monotone
-    /// on the spectrum `[−1, 1]` of `M` (so it keeps the order of the eigenvalues and the
-    /// eigenvectors), it squeezes the unwanted lower part towards 0 and widens the relative
-    /// gaps at the top, which Lanczos converges on in about `1/√q` as many steps.
-    fn apply_filter(&self, x: &[f64], y: &mut [f64], scratch: &mut [f64]) {
-        y.copy_from_slice(x);
-        for _ in 0..FILTER_DEGREE {
-            self.apply(y, scratch);
-            for (yi, si) in y.iter_mut().zip(scratch.iter()) {
-                *yi = 0.5 * (*yi + si);
-            }
-        }
-    }
-}
-
-/// Degree of the Lanczos filter polynomial `((1 + θ)/2)^q`.
-const FILTER_DEGREE: usize = 4;
-
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// `w ← (I − V Vᵀ) w` by classical Gram-Schmidt, repeated once when the first pass left less
-/// than 1/√2 of the norm (Daniel, Gragg, Kaufman & Stewart's criterion), `V` the first `cols`
-/// columns of the column-major basis `v` (n rows); `h` is scratch of length ≥ cols. Returns
-/// `‖w‖²` of the result (`dot(w, w)`, computed once: the callers need it next).
-fn orthogonalize_against(v: &[f64], n: usize, cols: usize, w: &mut [f64], h: &mut [f64]) -> f64 {
-    use faer::linalg::matmul::matmul;
-    if cols == 0 {
-        return dot(w, w);
-    }
-    let basis = MatRef::from_column_major_slice(&v[..n * cols], n, cols);
-    let mut norm_sq = dot(w, w);
-    for _ in 0..2 {
-        {
-            let wr = MatRef::from_column_major_slice(w, n, 1);
-            let hm = faer::MatMut::from_column_major_slice_mut(&mut h[..cols], cols, 1);
-            matmul(
-                hm,
-                faer::Accum::Replace,
-                basis.transpose(),
-                wr,
-                1.0,
-                Par::Seq,
-            );
-        }
-        let hr = MatRef::from_column_major_slice(&h[..cols], cols, 1);
-        let wm = faer::MatMut::from_column_major_slice_mut(w, n, 1);
-        matmul(wm, faer::Accum::Add, basis, hr, -1.0, Par::Seq);
-        let after = dot(w, w);
-        if after > 0.5 * norm_sq {
-            return after;
-        }
-        norm_sq = after;
-    }
-    norm_sq
-}
-
-/// The `nev` largest eigenpairs of `M = D^{-1/2} W D^{-1/2}` by Lanczos with full
-/// re-orthogonalization (no restart) on the filtered `p(M) = ((I + M)/2)^4`, returned as the
-/// smallest of `L = I − M` (ascending). The Ritz pairs of the tridiagonal `T_m` are checked at
-/// growing `m` (where the last two checks' residuals extrapolate to the tolerance, at most
-/// 25 % on); when their residuals `β_m |s_{m,i}|` are below the tolerance, the Ritz vectors'
-/// Rayleigh quotients `θ = xᵀ M x` and true residuals `‖M x − θ x‖` are computed, and
-/// accepted below 1e-8 (‖M‖ ≤ 1; otherwise the filtered tolerance is tightened and Lanczos
-/// goes on).
-/// An invariant Krylov space (`β ≈ 0`) continues from a fresh random vector orthogonal to it.
-/// `None` when it has not converged at the basis-size cap.
-fn lanczos_largest(
-    op: &NormalizedAffinity<'_>,
-    nev: usize,
-    seed: u64,
-) -> Result<Option<Eigenpairs>, Error> {
-    const TOL: f64 = 1e-8;
-    let n = op.nodes();
-    let m_max = n.min((12 * nev + 100).max(300));
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    // The basis grows a column per step (reserved for all m_max + 1, filled as it grows: the
-    // steps taken are usually far fewer than the cap, and untouched memory is never zeroed).
-    let mut v: Vec<f64> = Vec::with_capacity(n * (m_max + 1));
-    v.resize(n, 0.0);
-    let mut h = vec![0.0f64; m_max + 1];
-    let random_unit = |v: &mut [f64], cols: usize, h: &mut [f64], rng: &mut ChaCha8Rng| -> bool {
-        let (basis, rest) = v.split_at_mut(n * cols);
-        let w = &mut rest[..n];
-        for x in w.iter_mut() {
-            *x = rng.random::<f64>() - 0.5;
-        }
-        let norm = orthogonalize_against(basis, n, cols, w, h).sqrt();
-        if norm <= 1e-8 {
-            return false;
-        }
-        w.iter_mut().for_each(|x| *x /= norm);
-        true
-    };
-    if !random_unit(&mut v, 0, &mut h, &mut rng) {
-        return Ok(None);
-    }
-    let mut alpha: Vec<f64> = Vec::with_capacity(m_max);
-    let mut beta: Vec<f64> = Vec::with_capacity(m_max);
-    let mut w = vec![0.0f64; n];
-    let mut scratch = vec![0.0f64; n];
-    let mut tol_filtered = TOL;
-    let mut next_check = (nev + nev / 2 + 10).min(m_max);
-    let mut previous_check: Option<(usize, f64)> = None;
-    for j in 0..m_max {
-        op.apply_filter(&v[j * n..(j + 1) * n], &mut w, &mut scratch);
-        let a = dot(&v[j * n..(j + 1) * n], &w);
-        alpha.push(a);
-        for (x, vj) in w.iter_mut().zip(&v[j * n..(j + 1) * n]) {
-            *x -= a * vj;
-        }
-        if j > 0 {
-            let b = beta[j - 1];
-            for (x, vp) in w.iter_mut().zip(&v[(j - 1) * n..j * n]) {
-                *x -= b * vp;
-            }
-        }
-        let b = orthogonalize_against(&v, n, j + 1, &mut w, &mut h).sqrt();
-        v.resize((j + 2) * n, 0.0);
-        let exhausted = if b > 1e-10 {
-            beta.push(b);
-            for (dst, x) in v[(j + 1) * n..(j + 2) * n].iter_mut().zip(&w) {
-                *dst = x / b;
-            }
-            false
-        } else {
-            beta.push(0.0);
-            !random_unit(&mut v, j + 1, &mut h, &mut rng)
-        };
-        let m = j + 1;
-        if m < nev || (m < next_check && m < m_max && !exhausted) {
-            continue;
-        }
-        // Ritz values of T_m and the last components of their vectors (QL, O(m²)); the wanted
-        // ones are the nev largest.
-        let last = beta[m - 1];
-        let Some((theta, bottom)) = tridiagonal_eigen_bottom(&alpha, &beta[..m - 1]) else {
-            return Ok(None);
-        };
-        let worst = (0..nev)
-            .map(|i| (last * bottom[m - 1 - i]).abs())
-            .fold(0.0, f64::max);
-        let converged = worst <= tol_filtered;
-        if !converged && !exhausted {
-            // The residuals fall about geometrically in m: aim the next check at the m where
-            // the last two checks extrapolate to TOL, 4 to m/4 steps on.
-            let step = match previous_check {
-                Some((m0, r0)) if worst < r0 && m > m0 => {
-                    let rate = (worst / r0).ln() / (m - m0) as f64;
-                    ((tol_filtered / worst).ln() / rate).ceil() as usize
-                }
-                _ => m / 4,
-            };
-            previous_check = Some((m, worst));
-            next_check = m + step.clamp(4, (m / 4).max(4));
-            continue;
-        }
-        if !converged {
-            return Ok(None);
-        }
-        // The Ritz vectors: T_m's eigenvectors (dense solver, once) mapped through V_m.
-        let t = Mat::<f64>::from_fn(m, m, |r, c| {
-            if r == c {
-                alpha[r]
-            } else if r + 1 == c {
-                beta[r]
-            } else if c + 1 == r {
-                beta[c]
-            } else {
-                0.0
-            }
-        });
-        let (theta_dense, s) = dense_symmetric_eigen(t.as_ref())?;
-        debug_assert!((theta_dense[m - 1] - theta[m - 1]).abs() < 1e-8);
-        let top = Mat::<f64>::from_fn(m, nev, |r, c| s[(r, m - 1 - c)]);
-        let mut x = Mat::<f64>::zeros(n, nev);
-        faer::linalg::matmul::matmul(
-            x.as_mut(),
-            faer::Accum::Replace,
-            MatRef::from_column_major_slice(&v[..n * m], n, m),
-            top.as_ref(),
-            1.0,
-            Par::Seq,
-        );
-        // Back to M: Rayleigh quotients θ_i = x_iᵀ M x_i and the true residuals; when the
-        // filtered tolerance was not tight enough, tighten it and go on.
-        let mut theta_m = Vec::with_capacity(nev);
-        let mut worst_m = 0.0f64;
-        for c in 0..nev {
-            let xc: Vec<f64> = (0..n).map(|r| x[(r, c)]).collect();
-            op.apply(&xc, &mut scratch);
-            let rq = dot(&xc, &scratch);
-            let res = scratch
-                .iter()
-                .zip(&xc)
-                .map(|(mx, xi)| (mx - rq * xi).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            worst_m = worst_m.max(res);
-            theta_m.push(rq);
-        }
-        if worst_m > TOL && !exhausted && m < m_max && tol_filtered > 1e-14 {
-            tol_filtered = (tol_filtered * 0.5 * TOL / worst_m).max(1e-15);
-            next_check = m + 4;
-            continue;
-        }
-        if worst_m > TOL {
-            return Ok(None);
-        }
-        let mut order: Vec<usize> = (0..nev).collect();
-        order.sort_by(|&a, &b| theta_m[b].total_cmp(&theta_m[a]).then(a.cmp(&b)));
-        let lambdas = order.iter().map(|&i| (1.0 - theta_m[i]).max(0.0)).collect();
-        let x = Mat::<f64>::from_fn(n, nev, |r, c| x[(r, order[c])]);
-        return Ok(Some((lambdas, x)));
-    }
-    Ok(None)
-}
-
-/// Eigenvalues (ascending) of the symmetric tridiagonal matrix with diagonal `diag` and
-/// off-diagonal `off` (`off[i]` couples `i` and `i + 1`), and the last component of each
-/// unit eigenvector: implicit QL with Wilkinson shifts (the EISPACK `tql2` iteration, its
-/// rotations applied to the last row of the eigenvector matrix only). `None` if an eigenvalue
-/// needs more than 60 iterations.
-fn tridiagonal_eigen_bottom(diag: &[f64], off: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
-    let m = diag.len();
-    let mut d = diag.to_vec();
-    let mut e = vec![0.0f64; m];
-    e[..m.saturating_sub(1)].copy_from_slice(&off[..m.saturating_sub(1)]);
-    let mut z = vec![0.0f64; m];
-    if m == 0 {
-        return Some((d, z));
-    }
-    z[m - 1] = 1.0;
-    for l in 0..m {
-        let mut iterations = 0;
-        loop {
-            let mut mm = l;
-            while mm + 1 < m {
-                let dd = d[mm].abs() + d[mm + 1].abs();
-                if e[mm].abs() <= f64::EPSILON * dd {
-                    break;
-                }
-                mm += 1;
-            }
-            if mm == l {
-                break;
-            }
-            iterations += 1;
-            if iterations > 60 {
-                return None;
-            }
-            let mut g = (d[l + 1] - d[l]) / (2.0 * e[l]);
-            let mut r = (g * g + 1.0).sqrt();
-            g = d[mm] - d[l] + e[l] / (g + r.copysign(g));
-            let (mut s, mut c, mut p) = (1.0f64, 1.0f64, 0.0f64);
-            let mut underflow = false;
-            for i in (l..mm).rev() {
-                let f = s * e[i];
-                let b = c * e[i];
-                r = (f * f + g * g).sqrt();
-                e[i + 1] = r;
-                if r == 0.0 {
-                    d[i + 1] -= p;
-                    e[mm] = 0.0;
-                    underflow = true;
-                    break;
-                }
-                s = f / r;
-                c = g / r;
-                g = d[i + 1] - p;
-                r = (d[i] - g) * s + 2.0 * c * b;
-                p = s * r;
-                d[i + 1] = g + p;
-                g = c * r - b;
-                let zf = z[i + 1];
-                z[i + 1] = s * z[i] + c * zf;
-                z[i] = c * z[i] - s * zf;
-            }
-            if underflow {
-                continue;
-            }
-            d[l] -= p;
-            e[l] = g;
-            e[mm] = 0.0;
-        }
-    }
-    let mut order: Vec<usize> = (0..m).collect();
-    order.sort_by(|&a, &b| d[a].total_cmp(&d[b]).then(a.cmp(&b)));
-    Some((
-        order.iter().map(|&i| d[i]).collect(),
-        order.iter().map(|&i| z[i]).collect(),
-    ))
 }
 
 /// All eigenvalues (ascending) and eigenvectors of a symmetric matrix, sequentially.
@@ -700,6 +349,8 @@ pub(crate) fn recursive_cut_segments(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     /// Two cliques of `m` nodes joined by one weak edge.
     fn two_cliques(m: usize, weak: f64) -> Graph {
@@ -761,42 +412,6 @@ mod tests {
         assert_eq!(eigengap(&[0.0], 4), 1);
     }
 
-    #[test]
-    fn tridiagonal_ql_gives_the_dense_eigenvalues_and_last_components() {
-        let m = 40;
-        let diag: Vec<f64> = (0..m).map(|i| ((i * 7) % 11) as f64 * 0.1 - 0.3).collect();
-        let off: Vec<f64> = (0..m - 1)
-            .map(|i| 0.05 + ((i * 3) % 5) as f64 * 0.07)
-            .collect();
-        let t = Mat::<f64>::from_fn(m, m, |r, c| {
-            if r == c {
-                diag[r]
-            } else if r + 1 == c {
-                off[r]
-            } else if c + 1 == r {
-                off[c]
-            } else {
-                0.0
-            }
-        });
-        let (vals, vecs) = dense_symmetric_eigen(t.as_ref()).unwrap();
-        let (theta, bottom) = tridiagonal_eigen_bottom(&diag, &off).unwrap();
-        for i in 0..m {
-            assert!(
-                (vals[i] - theta[i]).abs() < 1e-12,
-                "{i}: {} vs {}",
-                vals[i],
-                theta[i]
-            );
-            assert!(
-                (vecs[(m - 1, i)].abs() - bottom[i].abs()).abs() < 1e-9,
-                "{i}: {} vs {}",
-                vecs[(m - 1, i)],
-                bottom[i]
-            );
-        }
-    }
-
     /// `lhsᵀ rhs`.
     fn gram(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
         let mut out = Mat::<f64>::zeros(lhs.ncols(), rhs.ncols());
@@ -841,12 +456,18 @@ mod tests {
         let svd = uv.singular_values().unwrap();
         let smallest = svd.iter().copied().fold(f64::INFINITY, f64::min);
         assert!(1.0 - smallest < 1e-8, "cos of the largest angle {smallest}");
-        // the Lanczos path was the one taken
+        // the block Lanczos path was the one taken
+        let (row_ptr, cols, w) = g.csr();
         let inv: Vec<f64> = (0..g.nodes()).map(|i| 1.0 / g.degree(i).sqrt()).collect();
-        assert!(
-            lanczos_largest(&NormalizedAffinity::new(&g, &inv), nev, 1)
-                .unwrap()
-                .is_some()
-        );
+        let scaled: Vec<f64> = (0..g.nodes())
+            .flat_map(|i| (row_ptr[i]..row_ptr[i + 1]).map(move |e| (i, e)))
+            .map(|(i, e)| w[e] * inv[i] * inv[cols[e]])
+            .collect();
+        let op = block::BlockOperator {
+            row_ptr,
+            cols,
+            scaled: &scaled,
+        };
+        assert!(block_lanczos::largest(&op, nev, 1).unwrap().is_some());
     }
 }
