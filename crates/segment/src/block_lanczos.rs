@@ -442,7 +442,8 @@ fn orthonormalize_block(
 fn band_eigen_bottom(t: MatRef<'_, f64>) -> Option<(Vec<f64>, Vec<[f64; WIDTH]>)> {
     let m = t.nrows();
     let b = WIDTH;
-    let mut a = t.to_owned();
+    // Row-major copy (the rotations touch rows and columns alike; m ≤ a few hundred).
+    let mut a: Vec<f64> = (0..m * m).map(|e| t[(e / m, e % m)]).collect();
     // rows[r] = row (m − WIDTH + r) of the accumulated rotations (starts as the identity's).
     let mut rows: Vec<Vec<f64>> = (0..b)
         .map(|r| {
@@ -454,29 +455,33 @@ fn band_eigen_bottom(t: MatRef<'_, f64>) -> Option<(Vec<f64>, Vec<[f64; WIDTH]>)
         })
         .collect();
     // A ← G A Gᵀ with G rotating (p, p + 1) so that A[p + 1][k] becomes 0; the same rotation
-    // applied to the carried rows' columns.
-    let rotate = |a: &mut Mat<f64>, rows: &mut [Vec<f64>], p: usize, k: usize| {
+    // applied to the carried rows' columns. Only the band and its bulge can be non-zero, so
+    // the rotation touches columns p − b − 1 ..= p + b + 2 only.
+    let rotate = |a: &mut [f64], rows: &mut [Vec<f64>], p: usize, k: usize| {
         let q = p + 1;
-        let (x, y) = (a[(p, k)], a[(q, k)]);
+        let (x, y) = (a[p * m + k], a[q * m + k]);
         if y == 0.0 {
             return;
         }
-        let r = x.hypot(y);
+        // (the entries are O(‖T‖) ≤ O(1): no overflow to guard against)
+        let r = (x * x + y * y).sqrt();
         let (c, s) = (x / r, y / r);
         let lo = p.saturating_sub(b + 1);
         let hi = (q + b + 2).min(m);
-        for j in lo..hi {
-            let (u, v) = (a[(p, j)], a[(q, j)]);
-            a[(p, j)] = c * u + s * v;
-            a[(q, j)] = c * v - s * u;
+        let (upper, lower) = a.split_at_mut(q * m);
+        let (row_p, row_q) = (&mut upper[p * m + lo..p * m + hi], &mut lower[lo..hi]);
+        for (u, v) in row_p.iter_mut().zip(row_q.iter_mut()) {
+            let (up, vq) = (*u, *v);
+            *u = c * up + s * vq;
+            *v = c * vq - s * up;
         }
         for j in lo..hi {
-            let (u, v) = (a[(j, p)], a[(j, q)]);
-            a[(j, p)] = c * u + s * v;
-            a[(j, q)] = c * v - s * u;
+            let (u, v) = (a[j * m + p], a[j * m + q]);
+            a[j * m + p] = c * u + s * v;
+            a[j * m + q] = c * v - s * u;
         }
-        a[(q, k)] = 0.0;
-        a[(k, q)] = 0.0;
+        a[q * m + k] = 0.0;
+        a[k * m + q] = 0.0;
         for row in rows.iter_mut() {
             let (u, v) = (row[p], row[q]);
             row[p] = c * u + s * v;
@@ -495,8 +500,10 @@ fn band_eigen_bottom(t: MatRef<'_, f64>) -> Option<(Vec<f64>, Vec<[f64; WIDTH]>)
             }
         }
     }
-    let diag: Vec<f64> = (0..m).map(|i| a[(i, i)]).collect();
-    let off: Vec<f64> = (0..m.saturating_sub(1)).map(|i| a[(i + 1, i)]).collect();
+    let diag: Vec<f64> = (0..m).map(|i| a[i * m + i]).collect();
+    let off: Vec<f64> = (0..m.saturating_sub(1))
+        .map(|i| a[(i + 1) * m + i])
+        .collect();
     let (theta, rows) = tridiagonal_eigen_rows(&diag, &off, rows)?;
     let bottom = (0..m)
         .map(|e| std::array::from_fn(|r| rows[r][e]))
@@ -651,6 +658,36 @@ fn solve(op: &BlockOperator<'_>, nev: usize, seed: u64) -> Result<Option<Eigenpa
     }
 }
 
+/// The block tridiagonal `T = Vᵀ p(M) V`: `A_j` (symmetric) on the diagonal, `B_j` (upper
+/// triangular) below it and `B_jᵀ` above.
+#[derive(Default)]
+struct Banded {
+    diagonal: Vec<Small>,
+    below: Vec<Small>,
+}
+
+impl Banded {
+    /// Its leading `m × m` part, dense.
+    fn dense(&self, m: usize) -> Mat<f64> {
+        let mut t = Mat::<f64>::zeros(m, m);
+        for (j, (a, b)) in self.diagonal.iter().zip(&self.below).enumerate() {
+            let o = j * WIDTH;
+            for r in 0..WIDTH {
+                for c in 0..WIDTH {
+                    if o + r < m && o + c < m {
+                        t[(o + r, o + c)] = a[r][c];
+                    }
+                    if o + WIDTH + r < m && o + c < m {
+                        t[(o + WIDTH + r, o + c)] = b[r][c];
+                        t[(o + c, o + WIDTH + r)] = b[r][c];
+                    }
+                }
+            }
+        }
+        t
+    }
+}
+
 /// What one block Lanczos run ends with.
 enum Run {
     /// The wanted eigenpairs, θ descending.
@@ -696,8 +733,8 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
     // are usually far fewer than the cap, and untouched memory is never zeroed).
     let mut v: Vec<f64> = Vec::with_capacity(n * (cap + WIDTH));
     append_columns(&mut v, &x);
-    // T = Vᵀ p(M) V, filled block by block.
-    let mut t = Mat::<f64>::zeros(cap + WIDTH, cap + WIDTH);
+    // T = Vᵀ p(M) V: its diagonal blocks A_j and the B_j below them.
+    let mut t = Banded::default();
     let mut b_prev = [[0.0f64; WIDTH]; WIDTH];
     let mut h = vec![0.0f64; (cap + WIDTH) * WIDTH];
     let mut w: Vec<f64> = Vec::with_capacity(n * WIDTH);
@@ -760,11 +797,7 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
         for (i, row) in y.iter_mut().enumerate() {
             *row = std::array::from_fn(|c| w[c * n + i]);
         }
-        for (r, ar) in a.iter().enumerate() {
-            for (c, &arc) in ar.iter().enumerate() {
-                t[(j * WIDTH + r, j * WIDTH + c)] = arc;
-            }
-        }
+        t.diagonal.push(a);
         // y = V_{j+1} B_j.
         let r = match cholesky_qr(&mut y, &mut tmp) {
             Some(r) => r,
@@ -773,12 +806,7 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
                 None => return Ok(Run::Failed),
             },
         };
-        for (a_, ra) in r.iter().enumerate() {
-            for (b_, &rab) in ra.iter().enumerate() {
-                t[(cols + a_, j * WIDTH + b_)] = rab;
-                t[(j * WIDTH + b_, cols + a_)] = rab;
-            }
-        }
+        t.below.push(r);
         append_columns(&mut v, &y);
         std::mem::swap(&mut prev, &mut x);
         std::mem::swap(&mut x, &mut y);
@@ -789,7 +817,7 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
             continue;
         }
         // Ritz pairs of T_m; the residual of (θ, V y) is ‖B_j y_last‖.
-        let Some((_, bottom)) = band_eigen_bottom(t.as_ref().submatrix(0, 0, m, m)) else {
+        let Some((_, bottom)) = band_eigen_bottom(t.dense(m).as_ref()) else {
             return Ok(Run::Failed);
         };
         let residual = |i: usize| -> f64 {
@@ -825,7 +853,7 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
         }
         // The Ritz vectors X = V_m Y (n × nev, row-major for the product with M), from T_m's
         // eigenvectors (faer's dense solver, once).
-        let (_, s) = dense_symmetric_eigen(t.as_ref().submatrix(0, 0, m, m))?;
+        let (_, s) = dense_symmetric_eigen(t.dense(m).as_ref())?;
         let top = Mat::<f64>::from_fn(m, nev, |r, c| s[(r, m - 1 - c)]);
         let mut xs = vec![0.0f64; n * nev];
         matmul(
