@@ -12,7 +12,10 @@
 //! found lie above the cut they are the `nev` largest of `M`; otherwise (a graph whose wanted
 //! eigenvalues reach below 0.5: the stage's graphs have θ_k ≥ 0.7 for k ≤ 22) the run is
 //! repeated with `((1 + θ)/2)^8`, increasing on all of `[−1, 1]`, which needs no knowledge of the
-//! spectrum. Why 0.5: the cut should sit well inside the unwanted spectrum (near θ_{2k} on the
+//! spectrum. Such a run is cut short: Ritz values bound the eigenvalues of `p(M)` from below, so
+//! when a basis of `2 nev + 16` vectors still has fewer than `nev` Ritz values above the damped
+//! level, the wanted ones reach into the damped interval (whose crowded image Lanczos would
+//! resolve only slowly) and the power filter takes over at once. Why 0.5: the cut should sit well inside the unwanted spectrum (near θ_{2k} on the
 //! default scene: cuts 0.5–0.6 need 56–60 columns, 0.0 needs 72–80, 0.75, just below θ_{25},
 //! 68–80); a cut estimated per call from a short unfiltered Lanczos probe cost more (1.3 ms for
 //! 52 vectors, whose Ritz values still put it at 0.2) than it saved.
@@ -157,6 +160,15 @@ impl Poly {
             half_width,
             degree,
             scale: 1.0 / (degree as f64 * top.acosh()).cosh(),
+        }
+    }
+
+    /// The largest `|p|` on the damped interval (`None` for the power filter, which damps
+    /// nothing).
+    fn damped_level(self) -> Option<f64> {
+        match self {
+            Self::Power(_) => None,
+            Self::Chebyshev { scale, .. } => Some(scale),
         }
     }
 
@@ -817,9 +829,19 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
             continue;
         }
         // Ritz pairs of T_m; the residual of (θ, V y) is ‖B_j y_last‖.
-        let Some((_, bottom)) = band_eigen_bottom(t.dense(m).as_ref()) else {
+        let Some((mu, bottom)) = band_eigen_bottom(t.dense(m).as_ref()) else {
             return Ok(Run::Failed);
         };
+        // Ritz values bound the eigenvalues of p(M) from below, so nev of them above the
+        // damped level prove the nev largest θ above the cut. Fewer once the basis holds twice
+        // the wanted number: the wanted ones reach into the damped interval, whose crowded
+        // image Lanczos would resolve only slowly; the caller's power filter takes over.
+        if let Some(level) = poly.damped_level() {
+            let undamped = mu.iter().filter(|&&u| u > level).count();
+            if undamped < nev && m >= 2 * nev + 4 * WIDTH {
+                return Ok(Run::Failed);
+            }
+        }
         let residual = |i: usize| -> f64 {
             let y_last = &bottom[m - 1 - i];
             r.iter()
