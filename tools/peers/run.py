@@ -160,7 +160,7 @@ def task_spectral(data, runs, info):
             out.append(dict(
                 peer=f"spectral_embedding (ARPACK) + NJW rows + KMeans from asfm's {len(starts)} k-means++ starts",
                 peer_s=t_emb + t_km, asfm_s=asfm_s, size=size,
-                what="the stage's split: Lanczos embedding + NJW rows + k-means (same starts)",
+                what="the stage's split: block Lanczos embedding + NJW rows + k-means (same starts)",
                 agreement=(f"ARI {ari:.4f}; inertia asfm {inertia_asfm:.4f} vs sklearn {km.inertia_:.4f};"
                            f" subspace sin∠ {angle:.1e}; vs truth: asfm {adjusted_rand_score(truth, labels_asfm):.3f}"),
                 ok=ari >= 0.99, target=0.2))
@@ -716,7 +716,7 @@ def main():
             notes.extend(f"spectral: {m}" for m in more)
             notes.append(f"spectral: asfm_segment::split_component vs the stage's spectral labels (steps 3-4): "
                          f"ARI {info['ari_component_vs_stage']:.3f}; component {info['component']} of "
-                         f"{info['components']}; asfm's parts (k = {info['k']}): Lanczos embedding "
+                         f"{info['components']}; asfm's parts (k = {info['k']}): block Lanczos embedding "
                          f"{info.get('eigen_s', float('nan')) * 1e3:.1f} ms, k-means ({info.get('kmeans_restarts', 10)} restarts) "
                          f"{info.get('kmeans_s', float('nan')) * 1e3:.1f} ms")
         elif name == "rigid":

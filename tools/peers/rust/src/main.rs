@@ -443,7 +443,7 @@ fn task_spectral(scene: &Scene, dir: &Path, runs: usize) -> Result<Value> {
         "nodes": nodes.len(),
         "k": k,
         "asfm_s": t,
-        "what": "embedding (normalized Laplacian, k smallest, Lanczos) + NJW rows + k-means, segment defaults",
+        "what": "embedding (normalized Laplacian, k smallest, block Lanczos on a Chebyshev filter) + NJW rows + k-means, segment defaults",
         "ari_component_vs_stage": ari_stage,
         "ari_asfm_vs_truth": adjusted_rand_index(&labels, &truth),
         "component": sp.index,
