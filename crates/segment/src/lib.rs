@@ -53,7 +53,7 @@
 //! - k-means is our own Lloyd with scikit-learn's greedy k-means++ starts, not
 //!   linfa-clustering's `KMeans`: on the default NMC scene linfa took about 100 ms for 10
 //!   restarts and reached a worse inertia (229.6 against 190.8 for scikit-learn's best of 10
-//!   on the same embedding); ours takes about 10 ms and follows scikit-learn step for step,
+//!   on the same embedding); ours takes about 4 ms and follows scikit-learn step for step,
 //!   so that the peer benchmarks can run the same algorithm from the same starts
 //!   ([`kmeans_restarts`] exposes them).
 //! - LSA works on complete tracks; points with missing sightings stay unlabeled in LSA mode.
