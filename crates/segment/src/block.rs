@@ -327,11 +327,12 @@ pub(crate) fn largest(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::graph::Graph;
 
-    fn operator_parts(g: &Graph) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+    /// `M`'s compressed rows for a graph (row pointers, columns, scaled weights).
+    pub(crate) fn operator_parts(g: &Graph) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
         let (row_ptr, cols, w) = g.csr();
         let inv: Vec<f64> = (0..g.nodes()).map(|i| 1.0 / g.degree(i).sqrt()).collect();
         let mut scaled = Vec::with_capacity(w.len());
@@ -344,7 +345,7 @@ mod tests {
     }
 
     /// The largest eigenvalues of M by the dense solver, descending.
-    fn dense_top(g: &Graph, nev: usize) -> Vec<f64> {
+    pub(crate) fn dense_top(g: &Graph, nev: usize) -> Vec<f64> {
         let (row_ptr, cols, scaled) = operator_parts(g);
         let n = g.nodes();
         let mut m = Mat::<f64>::zeros(n, n);
@@ -357,19 +358,21 @@ mod tests {
         vals.iter().rev().take(nev).copied().collect()
     }
 
-    fn check(g: &Graph, nev: usize) {
+    /// Asserts that `(theta, x)` are the `nev` largest eigenpairs of the graph's `M`: the
+    /// eigenvalues within 1e-10 of the dense solver's, the residuals `‖M x − θ x‖ ≤ 1e-8` and
+    /// `XᵀX = I` within 1e-10.
+    pub(crate) fn assert_largest_eigenpairs(g: &Graph, nev: usize, theta: &[f64], x: &Mat<f64>) {
         let (row_ptr, cols, scaled) = operator_parts(g);
         let op = BlockOperator {
             row_ptr: &row_ptr,
             cols: &cols,
             scaled: &scaled,
         };
-        let (theta, x) = largest(&op, nev, 3, 1e-8).unwrap().expect("converged");
         let dense = dense_top(g, nev);
+        assert_eq!(theta.len(), nev);
         for (j, (t, d)) in theta.iter().zip(&dense).enumerate() {
-            assert!((t - d).abs() < 1e-10, "θ_{j}: block {t} vs dense {d}");
+            assert!((t - d).abs() < 1e-10, "θ_{j}: {t} vs dense {d}");
         }
-        // Residuals and orthonormality.
         let n = g.nodes();
         let xr: Vec<f64> = (0..n * nev).map(|e| x[(e / nev, e % nev)]).collect();
         let mut mx = vec![0.0; n * nev];
@@ -395,10 +398,21 @@ mod tests {
         }
     }
 
-    #[test]
-    fn matches_the_dense_solver_on_a_noisy_graph() {
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let (groups, per) = (8, 60);
+    fn check(g: &Graph, nev: usize) {
+        let (row_ptr, cols, scaled) = operator_parts(g);
+        let op = BlockOperator {
+            row_ptr: &row_ptr,
+            cols: &cols,
+            scaled: &scaled,
+        };
+        let (theta, x) = largest(&op, nev, 3, 1e-8).unwrap().expect("converged");
+        assert_largest_eigenpairs(g, nev, &theta, &x);
+    }
+
+    /// Clusters of `per` nodes with 8 random strong edges each and one weak edge to the next
+    /// cluster of a ring: connected, no symmetries, the wanted eigenvalues well above 0.5.
+    pub(crate) fn noisy_ring(groups: usize, per: usize, seed: u64) -> Graph {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut lists = vec![Vec::new(); groups * per];
         for (i, list) in lists.iter_mut().enumerate() {
             for _ in 0..8 {
@@ -410,7 +424,12 @@ mod tests {
             let next = ((i / per + 1) % groups) * per + rng.random_range(0..per);
             list.push((next, 0.05 * rng.random::<f64>()));
         }
-        check(&Graph::from_edge_lists(&lists), 10);
+        Graph::from_edge_lists(&lists)
+    }
+
+    #[test]
+    fn matches_the_dense_solver_on_a_noisy_graph() {
+        check(&noisy_ring(8, 60, 4), 10);
     }
 
     #[test]

@@ -924,37 +924,15 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::block::tests::{assert_largest_eigenpairs, dense_top, noisy_ring, operator_parts};
     use crate::graph::Graph;
-
-    /// `M`'s compressed rows for a graph.
-    fn operator_parts(g: &Graph) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
-        let (row_ptr, cols, w) = g.csr();
-        let inv: Vec<f64> = (0..g.nodes()).map(|i| 1.0 / g.degree(i).sqrt()).collect();
-        let mut scaled = Vec::with_capacity(w.len());
-        for i in 0..g.nodes() {
-            for e in row_ptr[i]..row_ptr[i + 1] {
-                scaled.push(w[e] * inv[i] * inv[cols[e]]);
-            }
-        }
-        (row_ptr.to_vec(), cols.to_vec(), scaled)
-    }
 
     /// All eigenvalues of `M`, descending, by the dense solver.
     fn dense_descending(g: &Graph) -> Vec<f64> {
-        let (row_ptr, cols, scaled) = operator_parts(g);
-        let n = g.nodes();
-        let mut m = Mat::<f64>::zeros(n, n);
-        for i in 0..n {
-            for e in row_ptr[i]..row_ptr[i + 1] {
-                m[(i, cols[e])] = scaled[e];
-            }
-        }
-        let (vals, _) = dense_symmetric_eigen(m.as_ref()).unwrap();
-        vals.into_iter().rev().collect()
+        dense_top(g, g.nodes())
     }
 
-    /// Runs `largest` and checks the eigenvalues against the dense solver, the residuals
-    /// `‖M x − θ x‖ ≤ 1e-8` and the orthonormality of the vectors.
+    /// Runs `largest` and checks its pairs against the dense solver.
     fn check_against_dense(g: &Graph, nev: usize) {
         let (row_ptr, cols, scaled) = operator_parts(g);
         let op = BlockOperator {
@@ -963,47 +941,7 @@ mod tests {
             scaled: &scaled,
         };
         let (theta, x) = largest(&op, nev, 7).unwrap().expect("converged");
-        let dense = dense_descending(g);
-        for (j, (t, d)) in theta.iter().zip(&dense).enumerate() {
-            assert!(
-                (t - d).abs() < 1e-10,
-                "θ_{j}: block Lanczos {t} vs dense {d}"
-            );
-        }
-        let n = g.nodes();
-        let xr: Vec<f64> = (0..n * nev).map(|e| x[(e / nev, e % nev)]).collect();
-        let mut mx = vec![0.0; n * nev];
-        op.apply(nev, &xr, 1.0, 0.0, None, &mut mx);
-        for j in 0..nev {
-            let r: f64 = (0..n)
-                .map(|i| (mx[i * nev + j] - theta[j] * xr[i * nev + j]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            assert!(r <= 1e-8, "residual of vector {j}: {r}");
-            for k in 0..=j {
-                let d: f64 = (0..n).map(|i| x[(i, j)] * x[(i, k)]).sum();
-                let want = if j == k { 1.0 } else { 0.0 };
-                assert!((d - want).abs() < 1e-9, "x_{j}ᵀ x_{k} = {d}");
-            }
-        }
-    }
-
-    /// Clusters of `per` nodes with 8 random strong edges each and one weak edge to the next
-    /// cluster of a ring: connected, no symmetries, the wanted eigenvalues well above 0.5.
-    fn noisy_ring(groups: usize, per: usize, seed: u64) -> Graph {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut lists = vec![Vec::new(); groups * per];
-        for (i, list) in lists.iter_mut().enumerate() {
-            for _ in 0..8 {
-                list.push((
-                    (i / per) * per + rng.random_range(0..per),
-                    0.5 + rng.random::<f64>(),
-                ));
-            }
-            let next = ((i / per + 1) % groups) * per + rng.random_range(0..per);
-            list.push((next, 0.05 * rng.random::<f64>()));
-        }
-        Graph::from_edge_lists(&lists)
+        assert_largest_eigenpairs(g, nev, &theta, &x);
     }
 
     #[test]

@@ -1299,39 +1299,47 @@ mod tests {
         }
     }
 
+    /// Restart `r`'s k-means++ starts and Lloyd from them, by the kept-columns Lloyd and by
+    /// plain Lloyd: asserts the same labels, iterations and inertia bits, returns both.
+    fn fast_and_plain_lloyd(rows: Rows<'_>, k: usize, seed: u64, r: usize) -> (Vec<usize>, Run) {
+        let n = rows.n;
+        let (row_sq, x_cols, x_padded) = (rows.row_sq(), rows.column_major(), rows.padded());
+        let mut rng = [ChaCha8Rng::seed_from_u64(restart_seed(seed, r))];
+        let mut start_cols = Vec::new();
+        let mut trial_cross = vec![f64::NAN; n * plus_plus_trials(k)];
+        let starts = plus_plus(
+            pulp::Scalar::new(),
+            rows,
+            &x_cols,
+            &row_sq,
+            k,
+            &mut rng,
+            &mut start_cols,
+            &mut trial_cross,
+        )
+        .remove(0);
+        let fast = pulp::Arch::new().dispatch(FastLloyd {
+            x: rows,
+            x_cols: &x_cols,
+            x_padded: &x_padded,
+            row_sq: &row_sq,
+            starts: &starts,
+            start_cols: &start_cols,
+        });
+        let plain = lloyd_plain(rows, &row_sq, &starts, 100);
+        assert_eq!(fast.labels, plain.labels);
+        assert_eq!(fast.iterations, plain.iterations);
+        assert_eq!(fast.inertia.to_bits(), plain.inertia.to_bits());
+        (starts, fast)
+    }
+
     #[test]
     fn lloyd_with_kept_columns_is_plain_lloyd_bit_for_bit() {
         for (n, d, k, seed) in [(600, 8, 8, 1), (900, 12, 12, 2), (400, 5, 9, 3)] {
             let x = unit_rows(n, d, seed);
             let rows = Rows { data: &x, n, d };
-            let (row_sq, x_cols, x_padded) = (rows.row_sq(), rows.column_major(), rows.padded());
             for r in 0..4 {
-                let mut rng = [ChaCha8Rng::seed_from_u64(restart_seed(seed, r))];
-                let mut start_cols = Vec::new();
-                let mut trial_cross = vec![f64::NAN; n * plus_plus_trials(k)];
-                let starts = plus_plus(
-                    pulp::Scalar::new(),
-                    rows,
-                    &x_cols,
-                    &row_sq,
-                    k,
-                    &mut rng,
-                    &mut start_cols,
-                    &mut trial_cross,
-                )
-                .remove(0);
-                let fast = pulp::Arch::new().dispatch(FastLloyd {
-                    x: rows,
-                    x_cols: &x_cols,
-                    x_padded: &x_padded,
-                    row_sq: &row_sq,
-                    starts: &starts,
-                    start_cols: &start_cols,
-                });
-                let plain = lloyd_plain(rows, &row_sq, &starts, 100);
-                assert_eq!(fast.labels, plain.labels);
-                assert_eq!(fast.iterations, plain.iterations);
-                assert_eq!(fast.inertia.to_bits(), plain.inertia.to_bits());
+                let (_, fast) = fast_and_plain_lloyd(rows, k, seed, r);
                 assert!(fast.iterations > 2, "a test with kept columns");
             }
         }
@@ -1347,34 +1355,8 @@ mod tests {
             .flat_map(|i| places[(i * 7 % 4) * d..(i * 7 % 4 + 1) * d].to_vec())
             .collect();
         let rows = Rows { data: &x, n, d };
-        let (row_sq, x_cols, x_padded) = (rows.row_sq(), rows.column_major(), rows.padded());
         for r in 0..3 {
-            let mut rng = [ChaCha8Rng::seed_from_u64(restart_seed(8, r))];
-            let mut start_cols = Vec::new();
-            let mut trial_cross = vec![f64::NAN; n * plus_plus_trials(k)];
-            let starts = plus_plus(
-                pulp::Scalar::new(),
-                rows,
-                &x_cols,
-                &row_sq,
-                k,
-                &mut rng,
-                &mut start_cols,
-                &mut trial_cross,
-            )
-            .remove(0);
-            let fast = pulp::Arch::new().dispatch(FastLloyd {
-                x: rows,
-                x_cols: &x_cols,
-                x_padded: &x_padded,
-                row_sq: &row_sq,
-                starts: &starts,
-                start_cols: &start_cols,
-            });
-            let plain = lloyd_plain(rows, &row_sq, &starts, 100);
-            assert_eq!(fast.labels, plain.labels);
-            assert_eq!(fast.iterations, plain.iterations);
-            assert_eq!(fast.inertia.to_bits(), plain.inertia.to_bits());
+            let (starts, fast) = fast_and_plain_lloyd(rows, k, 8, r);
             // the repeated starts leave two clusters empty in every assignment; each takes a
             // point in every M-step, so Lloyd relocates up to the iteration cap
             assert_eq!(starts[4..], [0, 0], "k-means++ repeats a place: {starts:?}");

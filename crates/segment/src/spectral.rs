@@ -349,8 +349,6 @@ pub(crate) fn recursive_cut_segments(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{RngExt, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     /// Two cliques of `m` nodes joined by one weak edge.
     fn two_cliques(m: usize, weak: f64) -> Graph {
@@ -426,25 +424,9 @@ mod tests {
         out
     }
 
-    /// A noisy ring of `groups` clusters: a connected graph without symmetries.
-    fn noisy_ring(groups: usize, per: usize) -> Graph {
-        let n = groups * per;
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let mut lists = vec![Vec::new(); n];
-        for i in 0..n {
-            for _ in 0..8 {
-                let j = (i / per) * per + rng.random_range(0..per);
-                lists[i].push((j, 0.5 + rng.random::<f64>()));
-            }
-            let next = ((i / per + 1) % groups) * per + rng.random_range(0..per);
-            lists[i].push((next, 0.05 * rng.random::<f64>()));
-        }
-        Graph::from_edge_lists(&lists)
-    }
-
     #[test]
-    fn lanczos_matches_the_dense_solver_on_a_noisy_graph() {
-        let g = noisy_ring(8, 60);
+    fn block_lanczos_matches_the_dense_solver_on_a_noisy_graph() {
+        let g = crate::block::tests::noisy_ring(8, 60, 4);
         let nev = 10;
         let (dense, u) = smallest_eigen(&g, nev, 10_000, 1).unwrap();
         let (partial, v) = smallest_eigen(&g, nev, 10, 1).unwrap();
