@@ -53,8 +53,8 @@
 //! finds up to four copies of an exactly repeated eigenvalue (unit test on a ring).
 
 use crate::Error;
-use crate::block::BlockOperator;
-use crate::spectral::dense_symmetric_eigen;
+use crate::block::{BlockOperator, Eigenpairs};
+use crate::spectral::{dense_symmetric_eigen, dot};
 use faer::{Mat, MatMut, MatRef, Par};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -76,9 +76,6 @@ const TOL: f64 = 1e-8;
 
 /// A column whose norm after orthogonalization is below this has vanished.
 const VANISHED: f64 = 1e-10;
-
-/// Eigenvalues (descending θ of `M`) and the eigenvectors as columns.
-pub(crate) type Eigenpairs = (Vec<f64>, Mat<f64>);
 
 /// One row of an `n × WIDTH` block: the four vectors' entries at one node.
 type Row = [f64; WIDTH];
@@ -271,6 +268,10 @@ fn cholesky_qr(y: &mut [Row], tmp: &mut [Row]) -> Option<Small> {
                 let s = g[i][j] - (0..i).map(|k| r[k][i] * r[k][j]).sum::<f64>();
                 if i == j {
                     if s.partial_cmp(&(VANISHED * VANISHED)) != Some(std::cmp::Ordering::Greater) {
+                        if pass > 0 {
+                            // tmp holds y as it came in
+                            y.copy_from_slice(tmp);
+                        }
                         return None;
                     }
                     r[i][i] = s.sqrt();
@@ -302,10 +303,6 @@ fn cholesky_qr(y: &mut [Row], tmp: &mut [Row]) -> Option<Small> {
         });
     }
     Some(total)
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// `w ← w − V h`, `h = Vᵀ w`, for the `n × k` column-major block `w` and the columns
@@ -355,23 +352,21 @@ fn column_norms_sq(w: &[f64], n: usize, k: usize) -> Vec<f64> {
 
 /// `w ← (I − V Vᵀ) w` against the basis' first `cols` columns by classical Gram-Schmidt,
 /// the pass repeated when it left less than 1/√2 of some column's norm (Daniel, Gragg,
-/// Kaufman & Stewart's criterion); the coefficients of all passes are added into `coef`
-/// (`cols × k`, column-major, which the caller zeroes).
+/// Kaufman & Stewart's criterion); each pass' coefficients `h = Vᵀ w` (`cols × k`,
+/// column-major, in `h`) are handed to `on_pass`.
 fn reorthogonalize(
     v: &[f64],
     n: usize,
     cols: usize,
     w: &mut [f64],
     k: usize,
-    coef: &mut [f64],
     h: &mut Vec<f64>,
+    mut on_pass: impl FnMut(&[f64]),
 ) {
     for _ in 0..2 {
         let before = column_norms_sq(w, n, k);
         project_once(v, n, 0, cols, w, k, h);
-        for (c, hv) in coef.iter_mut().zip(h.iter()) {
-            *c += hv;
-        }
+        on_pass(h);
         let after = column_norms_sq(w, n, k);
         if after.iter().zip(&before).all(|(a, b)| *a > 0.5 * b) {
             return;
@@ -393,7 +388,7 @@ fn orthonormalize_block(
     rng: &mut ChaCha8Rng,
 ) -> Option<[[f64; WIDTH]; WIDTH]> {
     let mut r = [[0.0f64; WIDTH]; WIDTH];
-    let (mut coef, mut h) = (vec![0.0f64; cols], Vec::new());
+    let mut h = Vec::new();
     for c in 0..WIDTH {
         let (done, rest) = w.split_at_mut(c * n);
         let col = &mut rest[..n];
@@ -419,8 +414,7 @@ fn orthonormalize_block(
             for x in col.iter_mut() {
                 *x = rng.random::<f64>() - 0.5;
             }
-            coef.fill(0.0);
-            reorthogonalize(v, n, cols, col, 1, &mut coef, &mut h);
+            reorthogonalize(v, n, cols, col, 1, &mut h, |_| {});
             for _ in 0..2 {
                 for p in 0..c {
                     let q = &done[p * n..(p + 1) * n];
@@ -657,14 +651,24 @@ fn orthonormalize_rows(
 
 #[inline(always)]
 fn solve(op: &BlockOperator<'_>, nev: usize, seed: u64) -> Result<Option<Eigenpairs>, Error> {
-    if let Run::Converged(found) = run(op, nev, seed, Poly::chebyshev(CUT, CHEBYSHEV_DEGREE))? {
+    // 32-bit columns: a third less to load per edge in the sparse products.
+    let Ok(cols32) = op
+        .cols
+        .iter()
+        .map(|&c| u32::try_from(c))
+        .collect::<Result<Vec<u32>, _>>()
+    else {
+        return Ok(None);
+    };
+    let chebyshev = Poly::chebyshev(CUT, CHEBYSHEV_DEGREE);
+    if let Run::Converged(found) = run(op, &cols32, nev, seed, chebyshev)? {
         // All found above the cut: then they are the nev largest (p is increasing there and
         // above every damped eigenvalue); otherwise the spectrum-agnostic filter decides.
         if found.0.iter().all(|&theta| theta > CUT) {
             return Ok(Some(found));
         }
     }
-    match run(op, nev, seed, Poly::Power(POWER_DEGREE))? {
+    match run(op, &cols32, nev, seed, Poly::Power(POWER_DEGREE))? {
         Run::Converged(found) => Ok(Some(found)),
         Run::Failed => Ok(None),
     }
@@ -709,21 +713,19 @@ enum Run {
 }
 
 #[inline(always)]
-fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run, Error> {
+fn run(
+    op: &BlockOperator<'_>,
+    cols32: &[u32],
+    nev: usize,
+    seed: u64,
+    poly: Poly,
+) -> Result<Run, Error> {
     use faer::linalg::matmul::matmul;
     let n = op.nodes();
     let cap = (n.saturating_sub(WIDTH).min((12 * nev + 100).max(300)) / WIDTH) * WIDTH;
     if nev == 0 || cap < nev + 2 * WIDTH {
         return Ok(Run::Failed);
     }
-    let Ok(cols32) = op
-        .cols
-        .iter()
-        .map(|&c| u32::try_from(c))
-        .collect::<Result<Vec<u32>, _>>()
-    else {
-        return Ok(Run::Failed);
-    };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let zero = [0.0f64; WIDTH];
     let mut x: Vec<Row> = (0..n)
@@ -748,7 +750,7 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
     // T = Vᵀ p(M) V: its diagonal blocks A_j and the B_j below them.
     let mut t = Banded::default();
     let mut b_prev = [[0.0f64; WIDTH]; WIDTH];
-    let mut h = vec![0.0f64; (cap + WIDTH) * WIDTH];
+    let mut h = Vec::with_capacity((cap + WIDTH) * WIDTH);
     let mut w: Vec<f64> = Vec::with_capacity(n * WIDTH);
     let mut tol_filtered = TOL;
     let mut next_check = (nev + nev / 2 + 10).div_ceil(WIDTH) * WIDTH;
@@ -757,7 +759,7 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
     loop {
         let cols = (j + 1) * WIDTH;
         // y = p(M) V_j.
-        poly.apply(op, &cols32, &x, &mut y, &mut y2, &mut y3);
+        poly.apply(op, cols32, &x, &mut y, &mut y2, &mut y3);
         // The three-term recurrence: y −= V_{j−1} B_{j−1}ᵀ, A_j = V_jᵀ y, y −= V_j A_j.
         if j > 0 {
             sub_product(&mut y, &prev, &transpose(&b_prev));
@@ -777,35 +779,13 @@ fn run(op: &BlockOperator<'_>, nev: usize, seed: u64, poly: Poly) -> Result<Run,
         // (faer's products want the block column-major: it packs a row-major one anew.)
         w.clear();
         append_columns(&mut w, &y);
-        let basis = MatRef::from_column_major_slice(&v[..n * cols], n, cols);
-        for _ in 0..2 {
-            let before = column_norms_sq(&w, n, WIDTH);
-            matmul(
-                MatMut::from_column_major_slice_mut(&mut h[..cols * WIDTH], cols, WIDTH),
-                faer::Accum::Replace,
-                basis.transpose(),
-                MatRef::from_column_major_slice(&w, n, WIDTH),
-                1.0,
-                Par::Seq,
-            );
-            matmul(
-                MatMut::from_column_major_slice_mut(&mut w, n, WIDTH),
-                faer::Accum::Add,
-                basis,
-                MatRef::from_column_major_slice(&h[..cols * WIDTH], cols, WIDTH),
-                -1.0,
-                Par::Seq,
-            );
+        reorthogonalize(&v, n, cols, &mut w, WIDTH, &mut h, |h| {
             for (r, ar) in a.iter_mut().enumerate() {
                 for (c, arc) in ar.iter_mut().enumerate() {
                     *arc += 0.5 * (h[c * cols + j * WIDTH + r] + h[r * cols + j * WIDTH + c]);
                 }
             }
-            let after = column_norms_sq(&w, n, WIDTH);
-            if after.iter().zip(&before).all(|(a, b)| *a > 0.5 * b) {
-                break;
-            }
-        }
+        });
         for (i, row) in y.iter_mut().enumerate() {
             *row = std::array::from_fn(|c| w[c * n + i]);
         }
@@ -971,8 +951,9 @@ mod tests {
             cols: &cols,
             scaled: &scaled,
         };
+        let cols32: Vec<u32> = cols.iter().map(|&c| c as u32).collect();
         if let Run::Converged((theta, _)) =
-            run(&op, 6, 7, Poly::chebyshev(CUT, CHEBYSHEV_DEGREE)).unwrap()
+            run(&op, &cols32, 6, 7, Poly::chebyshev(CUT, CHEBYSHEV_DEGREE)).unwrap()
         {
             assert!(theta.iter().any(|&t| t <= CUT));
         }

@@ -88,7 +88,8 @@ pub(crate) fn smallest_eigen(
     Ok((lambdas, vecs.subcols(0, nev).to_owned()))
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// `aᵀ b`, summed in order.
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
