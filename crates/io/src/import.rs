@@ -538,6 +538,7 @@ fn labels_truth(labels: &[u64]) -> GroundTruth {
         points_in_part: None,
         w_from_part: None,
         outliers: vec![],
+        noise_px: None,
         w_from_cam: None,
     }
 }

@@ -46,6 +46,7 @@ pub fn inspect(path: &Path, expected: Option<ArtifactKind>) -> Result<InspectRep
         ArtifactKind::Model => sum::<ArticulatedModel>(&bytes, path)?,
         ArtifactKind::Evaluation => sum::<Evaluation>(&bytes, path)?,
         ArtifactKind::Factor => sum::<Factorization>(&bytes, path)?,
+        ArtifactKind::Screen => sum::<asfm_types::TrackScreen>(&bytes, path)?,
     };
     Ok(InspectReport { header, summary })
 }

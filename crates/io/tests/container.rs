@@ -85,6 +85,7 @@ fn truth() -> GroundTruth {
         points_in_part: Some(vec![P3::origin(); 3]),
         w_from_part: Some(vec![vec![Iso3::identity(); 2]; 2]),
         outliers: vec![(1, 2)],
+        noise_px: None,
         w_from_cam: None,
     }
 }
@@ -158,6 +159,7 @@ fn every_artifact_kind_round_trips() {
             }],
         }],
         gamma_s_px: 1.0,
+        noise_px: 0.5,
         refinement: None,
     });
     roundtrip(segmentation());

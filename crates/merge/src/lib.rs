@@ -49,7 +49,7 @@
 //!     })
 //!     .collect();
 //! let seg = Segmentation { labels, segments: parts + 1, main_body: Some(0), method: "example".into() };
-//! let rs = asfm_rayspace::run(&asfm_rayspace::Input { observations: obs },
+//! let rs = asfm_rayspace::run(&asfm_rayspace::Input { observations: obs, noise_px: Some(0.5) },
 //!     &asfm_rayspace::Params::default(), &NoProgress).unwrap();
 //! let rigid_params = asfm_rigid::Params { init_seeds: 200, ..asfm_rigid::Params::default() };
 //! let rigid = asfm_rigid::run(&asfm_rigid::Input { observations: obs, rayspace: &rs,

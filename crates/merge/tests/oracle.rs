@@ -12,6 +12,7 @@ fn empty_rayspace() -> RaySpace {
     RaySpace {
         points: Vec::new(),
         gamma_s_px: 0.0,
+        noise_px: 0.5,
         refinement: None,
     }
 }

@@ -45,7 +45,10 @@ fn pipeline_with(
     }
     let (obs, truth) = scene(&sim);
     let rs = asfm_rayspace::run(
-        &asfm_rayspace::Input { observations: &obs },
+        &asfm_rayspace::Input {
+            observations: &obs,
+            noise_px: Some(0.5),
+        },
         &asfm_rayspace::Params::default(),
         &NoProgress,
     )

@@ -72,7 +72,7 @@ use asfm_types::{
 use std::collections::BTreeMap;
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// Every metric key evaluate writes (besides `timing_s.<stage>`), in table order.
 pub const KEYS: &[&str] = &[
@@ -84,6 +84,11 @@ pub const KEYS: &[&str] = &[
     "segmentation.parts_truth",
     "segmentation.main_body_precision",
     "segmentation.main_body_recall",
+    "screen.noise_px",
+    "screen.noise_ratio",
+    "screen.rejected",
+    "screen.outlier_precision",
+    "screen.outlier_recall",
     "rayspace.stationary_precision",
     "rayspace.stationary_recall",
     "rayspace.static_point_error_median",
@@ -132,6 +137,7 @@ pub enum MetricKind {
 /// The counts among [`KEYS`].
 pub const COUNT_KEYS: &[&str] = &[
     "segmentation.points",
+    "screen.rejected",
     "segmentation.parts_found",
     "segmentation.parts_truth",
     "chain.joints_found",
@@ -163,6 +169,9 @@ pub struct Input<'a> {
     pub observations: &'a Observations,
     /// The truth (without it only counts and timings are filled).
     pub truth: Option<&'a GroundTruth>,
+    /// Screen output: the noise estimate and the rejected sightings (the model is scored
+    /// against the tracks without them).
+    pub screen: Option<&'a asfm_types::TrackScreen>,
     /// Rayspace output.
     pub rayspace: Option<&'a RaySpace>,
     /// Segment output (before merging).
@@ -188,6 +197,7 @@ impl<'a> Input<'a> {
         Self {
             observations,
             truth: None,
+            screen: None,
             rayspace: None,
             segmentation: None,
             rigid: None,
@@ -294,6 +304,40 @@ pub fn run(
     progress: &dyn Progress,
 ) -> Result<Evaluation, Error> {
     run_detailed(input, params, progress).map(|r| r.evaluation)
+}
+
+/// The screen's figures: σ̂ (and its ratio to the truth's σ), the rejected count, and the
+/// rejections' precision and recall against the truth's gross outliers (when it has any).
+pub fn screen_metrics(
+    ev: &mut Evaluation,
+    sc: &asfm_types::TrackScreen,
+    truth: Option<&GroundTruth>,
+) {
+    ev.set("screen.noise_px", Some(sc.noise.sigma_px));
+    ev.set("screen.rejected", count(sc.rejected.len()));
+    let Some(t) = truth else { return };
+    ev.set(
+        "screen.noise_ratio",
+        t.noise_px
+            .filter(|s| *s > 0.0)
+            .map(|s| sc.noise.sigma_px / s),
+    );
+    let outliers: std::collections::BTreeSet<(usize, usize)> = t.outliers.iter().copied().collect();
+    let hits = sc
+        .rejected
+        .iter()
+        .filter(|r| outliers.contains(&(r.frame, r.point)))
+        .count();
+    if !outliers.is_empty() {
+        ev.set(
+            "screen.outlier_recall",
+            Some(hits as f64 / outliers.len() as f64),
+        );
+        ev.set(
+            "screen.outlier_precision",
+            (!sc.rejected.is_empty()).then(|| hits as f64 / sc.rejected.len() as f64),
+        );
+    }
 }
 
 /// RMS over the frames of the attitude error (the angle of `R_true R_est⁻¹`, degrees) and of
@@ -418,6 +462,7 @@ pub fn run_detailed(
     obs.validate().map_err(bad)?;
     for v in [
         input.truth.map(|a| a.validate()),
+        input.screen.map(|a| a.validate()),
         input.rayspace.map(|a| a.validate()),
         input.segmentation.map(|a| a.validate()),
         input.rigid.map(|a| a.validate()),
@@ -439,6 +484,13 @@ pub fn run_detailed(
             "the model has {} frames, the truth {t}",
             m.w_from_part.len()
         )));
+    }
+    // The stages after screen saw the tracks without its rejections; the model is scored
+    // against those.
+    let screened_obs;
+    if let Some(sc) = input.screen {
+        screened_obs = sc.apply(obs);
+        obs = &screened_obs;
     }
     // A model fitted to refined cameras is scored with them.
     let refined_obs;
@@ -491,6 +543,9 @@ pub fn run_detailed(
                     .into(),
             ),
         }
+    }
+    if let Some(sc) = input.screen {
+        screen_metrics(&mut ev, sc, truth);
     }
     let seen: Vec<bool> = (0..obs.points())
         .map(|p| obs.tracks.track_len(p) > 0)

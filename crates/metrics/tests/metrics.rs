@@ -301,6 +301,7 @@ fn labels_truth(point_part: &[usize]) -> GroundTruth {
         points_in_part: None,
         w_from_part: None,
         outliers: vec![],
+        noise_px: None,
         w_from_cam: None,
     }
 }
@@ -429,6 +430,7 @@ fn truth_rayspace(obs: &Observations, truth: &GroundTruth, offset: V3) -> asfm_t
     asfm_types::RaySpace {
         points,
         gamma_s_px: 1.0,
+        noise_px: 0.5,
         refinement: None,
     }
 }

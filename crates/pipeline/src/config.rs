@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 pub struct Config {
     /// Stage 0: the simulated scene.
     pub sim: asfm_sim::Params,
+    /// Track screening: the noise level and the gross outliers.
+    pub screen: asfm_screen::Params,
     /// Ray-space triangulation.
     pub rayspace: asfm_rayspace::Params,
     /// Segmentation.
@@ -29,10 +31,14 @@ pub struct Config {
 }
 
 /// Where each table's parameters are documented (printed into the commented TOML).
-const TABLE_DOCS: [(&str, &str); 9] = [
+const TABLE_DOCS: [(&str, &str); 10] = [
     (
         "sim",
         "Stage 0: nominal satellite, route, Sun, visibility and camera. Docs: asfm_sim::Params.",
+    ),
+    (
+        "screen",
+        "The tracks' noise σ (\"auto\": measured) and their gross outliers. Docs: asfm_screen::Params.",
     ),
     (
         "rayspace",

@@ -23,15 +23,23 @@ macro_rules! need {
     };
 }
 
-/// The observations the stages after rayspace read: the given ones with rayspace's refined
-/// cameras when it refined them (`None`: use the given ones).
-fn refined_observations(store: &Store) -> Option<Observations> {
-    let obs = store.peek::<Observations>("observations")?;
-    let r = store.peek::<RaySpace>("rayspace")?.refinement.as_ref()?;
-    (obs.has_cameras() && r.cameras.len() == obs.frames()).then(|| Observations {
-        cameras: Some(r.cameras.clone()),
-        ..obs.clone()
-    })
+/// The observations the stages after screen read: the given ones without the sightings the
+/// screen rejected, and with rayspace's refined cameras when it refined them.
+fn stage_observations(store: &mut Store) -> Result<Observations, Error> {
+    store.load::<Observations>("observations")?;
+    store.load::<TrackScreen>("screen")?;
+    store.load_opt::<RaySpace>("rayspace")?;
+    let obs = need!(store, Observations, "observations");
+    let mut out = need!(store, TrackScreen, "screen").apply(obs);
+    if let Some(r) = store
+        .peek::<RaySpace>("rayspace")
+        .and_then(|r| r.refinement.as_ref())
+        && out.has_cameras()
+        && r.cameras.len() == out.frames()
+    {
+        out.cameras = Some(r.cameras.clone());
+    }
+    Ok(out)
 }
 
 /// Runs `stage` and writes its outputs; returns (artifact name, payload digest) per output.
@@ -55,11 +63,25 @@ pub(crate) fn produce(
         StageName::Import => Err(Error::Usage(
             "import runs through `asfm import`, not inside a run".into(),
         )),
-        StageName::Rayspace => {
+        StageName::Screen => {
             store.load::<Observations>("observations")?;
             let observations = need!(store, Observations, "observations");
+            let out = asfm_screen::run(
+                &asfm_screen::Input { observations },
+                &config.screen,
+                progress,
+            )
+            .map_err(|e| err(&e))?;
+            Ok(vec![("screen", store.put("screen", out, provenance)?)])
+        }
+        StageName::Rayspace => {
+            let observations = &stage_observations(store)?;
+            let noise_px = Some(need!(store, TrackScreen, "screen").noise.sigma_px);
             let out = asfm_rayspace::run(
-                &asfm_rayspace::Input { observations },
+                &asfm_rayspace::Input {
+                    observations,
+                    noise_px,
+                },
                 &config.rayspace,
                 progress,
             )
@@ -70,11 +92,7 @@ pub(crate) fn produce(
             store.load::<Observations>("observations")?;
             let has_rays = store.get::<Observations>("observations")?.has_cameras()
                 && store.load_opt::<RaySpace>("rayspace")?;
-            let refined = refined_observations(store);
-            let observations = match &refined {
-                Some(o) => o,
-                None => need!(store, Observations, "observations"),
-            };
+            let observations = &stage_observations(store)?;
             let rayspace = if has_rays {
                 store.peek::<RaySpace>("rayspace")
             } else {
@@ -98,12 +116,9 @@ pub(crate) fn produce(
             store.load::<Observations>("observations")?;
             store.load::<RaySpace>("rayspace")?;
             store.load::<Segmentation>("segmentation")?;
-            let refined = refined_observations(store);
+            let observations = &stage_observations(store)?;
             let input = asfm_rigid::Input {
-                observations: match &refined {
-                    Some(o) => o,
-                    None => need!(store, Observations, "observations"),
-                },
+                observations,
                 rayspace: need!(store, RaySpace, "rayspace"),
                 segmentation: need!(store, Segmentation, "segmentation"),
             };
@@ -115,12 +130,9 @@ pub(crate) fn produce(
             store.load::<RaySpace>("rayspace")?;
             store.load::<Segmentation>("segmentation")?;
             store.load::<RigidBodies>("rigid")?;
-            let refined = refined_observations(store);
+            let observations = &stage_observations(store)?;
             let input = asfm_merge::Input {
-                observations: match &refined {
-                    Some(o) => o,
-                    None => need!(store, Observations, "observations"),
-                },
+                observations,
                 rayspace: need!(store, RaySpace, "rayspace"),
                 segmentation: need!(store, Segmentation, "segmentation"),
                 rigid: need!(store, RigidBodies, "rigid"),
@@ -132,12 +144,9 @@ pub(crate) fn produce(
             store.load::<Observations>("observations")?;
             store.load::<Merged>("merged")?;
             store.load_opt::<RaySpace>("rayspace")?;
-            let refined = refined_observations(store);
+            let observations = &stage_observations(store)?;
             let input = asfm_chain::Input {
-                observations: match &refined {
-                    Some(o) => o,
-                    None => need!(store, Observations, "observations"),
-                },
+                observations,
                 merged: need!(store, Merged, "merged"),
             };
             let out = asfm_chain::run(&input, &config.chain, progress).map_err(|e| err(&e))?;
@@ -148,12 +157,9 @@ pub(crate) fn produce(
             store.load::<Merged>("merged")?;
             store.load::<KinematicChain>("chain")?;
             store.load_opt::<RaySpace>("rayspace")?;
-            let refined = refined_observations(store);
+            let observations = &stage_observations(store)?;
             let input = asfm_articulate::Input {
-                observations: match &refined {
-                    Some(o) => o,
-                    None => need!(store, Observations, "observations"),
-                },
+                observations,
                 merged: need!(store, Merged, "merged"),
                 chain: need!(store, KinematicChain, "chain"),
             };
@@ -164,8 +170,9 @@ pub(crate) fn produce(
         StageName::Factor => {
             store.load::<Observations>("observations")?;
             store.load::<Segmentation>("segmentation")?;
+            let observations = &stage_observations(store)?;
             let input = asfm_factor::stage::Input {
-                observations: need!(store, Observations, "observations"),
+                observations,
                 segmentation: need!(store, Segmentation, "segmentation"),
             };
             let out =
@@ -182,9 +189,11 @@ pub(crate) fn produce(
             store.load_opt::<KinematicChain>("chain")?;
             store.load_opt::<ArticulatedModel>("model")?;
             store.load_opt::<Factorization>("factor")?;
+            store.load_opt::<TrackScreen>("screen")?;
             let input = asfm_metrics::Input {
                 observations: need!(store, Observations, "observations"),
                 truth: store.peek("truth"),
+                screen: store.peek("screen"),
                 rayspace: store.peek("rayspace"),
                 segmentation: store.peek("segmentation"),
                 rigid: store.peek("rigid"),

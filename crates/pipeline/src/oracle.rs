@@ -103,6 +103,7 @@ fn oracle_rayspace(truth: &GroundTruth, observations: &Observations) -> RaySpace
     RaySpace {
         points,
         gamma_s_px: 0.0,
+        noise_px: 0.5,
         refinement: None,
     }
 }

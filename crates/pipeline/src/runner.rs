@@ -388,6 +388,7 @@ fn params_json(stage: StageName, config: &Config) -> Vec<u8> {
     let v = match stage {
         StageName::Sim => serde_json::to_vec(&config.sim),
         StageName::Import => Ok(vec![]),
+        StageName::Screen => serde_json::to_vec(&config.screen),
         StageName::Rayspace => serde_json::to_vec(&config.rayspace),
         StageName::Segment => serde_json::to_vec(&config.segment),
         StageName::Rigid => serde_json::to_vec(&config.rigid),
@@ -404,6 +405,7 @@ fn stage_version(stage: StageName) -> u32 {
     match stage {
         StageName::Sim => asfm_sim::STAGE_VERSION,
         StageName::Import => 1,
+        StageName::Screen => asfm_screen::STAGE_VERSION,
         StageName::Rayspace => asfm_rayspace::STAGE_VERSION,
         StageName::Segment => asfm_segment::STAGE_VERSION,
         StageName::Rigid => asfm_rigid::STAGE_VERSION,
@@ -425,9 +427,10 @@ fn called_versions(stage: StageName) -> Vec<(StageName, u32)> {
 }
 
 /// The artifacts evaluate scores: everything of the run that exists.
-const EVALUATED: [&str; 9] = [
+const EVALUATED: [&str; 10] = [
     "observations",
     "truth",
+    "screen",
     "rayspace",
     "segmentation",
     "rigid",

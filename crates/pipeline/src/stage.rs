@@ -12,6 +12,9 @@ pub enum StageName {
     Sim,
     /// The alternative to `sim`: observations read from files (done by `asfm import`).
     Import,
+    /// The tracks' noise level and their gross outliers (every later stage reads the
+    /// screened tracks).
+    Screen,
     /// Epipolar scores, stationary points, ray-space triangulation.
     Rayspace,
     /// Spectral segmentation.
@@ -35,9 +38,10 @@ pub type ArtifactName = &'static str;
 
 impl StageName {
     /// Every stage.
-    pub const ALL: [StageName; 10] = [
+    pub const ALL: [StageName; 11] = [
         StageName::Sim,
         StageName::Import,
+        StageName::Screen,
         StageName::Rayspace,
         StageName::Segment,
         StageName::Rigid,
@@ -49,7 +53,8 @@ impl StageName {
     ];
 
     /// The stages of a run with known cameras, in order.
-    pub const WITH_CAMERAS: [StageName; 7] = [
+    pub const WITH_CAMERAS: [StageName; 8] = [
+        StageName::Screen,
         StageName::Rayspace,
         StageName::Segment,
         StageName::Rigid,
@@ -60,14 +65,19 @@ impl StageName {
     ];
 
     /// The stages of a run on affine tracks (no cameras), in order.
-    pub const WITHOUT_CAMERAS: [StageName; 3] =
-        [StageName::Segment, StageName::Factor, StageName::Evaluate];
+    pub const WITHOUT_CAMERAS: [StageName; 4] = [
+        StageName::Screen,
+        StageName::Segment,
+        StageName::Factor,
+        StageName::Evaluate,
+    ];
 
     /// The name used on the command line, in the manifest and in `--set` keys.
     pub fn as_str(self) -> &'static str {
         match self {
             StageName::Sim => "sim",
             StageName::Import => "import",
+            StageName::Screen => "screen",
             StageName::Rayspace => "rayspace",
             StageName::Segment => "segment",
             StageName::Rigid => "rigid",
@@ -83,6 +93,7 @@ impl StageName {
     pub fn outputs(self) -> &'static [ArtifactName] {
         match self {
             StageName::Sim | StageName::Import => &["observations", "truth"],
+            StageName::Screen => &["screen"],
             StageName::Rayspace => &["rayspace"],
             StageName::Segment => &["segmentation"],
             StageName::Rigid => &["rigid"],
@@ -98,14 +109,21 @@ impl StageName {
     pub fn inputs(self, has_cameras: bool) -> &'static [ArtifactName] {
         match self {
             StageName::Sim | StageName::Import | StageName::Evaluate => &[],
-            StageName::Rayspace => &["observations"],
-            StageName::Segment if has_cameras => &["observations", "rayspace"],
-            StageName::Segment => &["observations"],
-            StageName::Rigid => &["observations", "rayspace", "segmentation"],
-            StageName::Merge => &["observations", "rayspace", "segmentation", "rigid"],
-            StageName::Chain => &["observations", "rayspace", "merged"],
-            StageName::Articulate => &["observations", "rayspace", "merged", "chain"],
-            StageName::Factor => &["observations", "segmentation"],
+            StageName::Screen => &["observations"],
+            StageName::Rayspace => &["observations", "screen"],
+            StageName::Segment if has_cameras => &["observations", "screen", "rayspace"],
+            StageName::Segment => &["observations", "screen"],
+            StageName::Rigid => &["observations", "screen", "rayspace", "segmentation"],
+            StageName::Merge => &[
+                "observations",
+                "screen",
+                "rayspace",
+                "segmentation",
+                "rigid",
+            ],
+            StageName::Chain => &["observations", "screen", "rayspace", "merged"],
+            StageName::Articulate => &["observations", "screen", "rayspace", "merged", "chain"],
+            StageName::Factor => &["observations", "screen", "segmentation"],
         }
     }
 

@@ -20,6 +20,7 @@ fn stage_crates_never_depend_on_io_pipeline_or_cli() {
     let stages = [
         "sim",
         "factor",
+        "screen",
         "rayspace",
         "segment",
         "rigid",

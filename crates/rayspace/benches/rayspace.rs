@@ -14,6 +14,7 @@ fn bench(c: &mut Criterion) {
         let scene = asfm_sim::run(&asfm_sim::Input::default(), &sim, &NoProgress).unwrap();
         let input = Input {
             observations: &scene.observations,
+            noise_px: Some(0.5),
         };
         let params = Params::default();
         c.bench_function(&format!("rayspace_default_{}", route.name()), |b| {

@@ -40,7 +40,14 @@ fn main() {
     if std::env::var("RAYSPACE_NEIGHBOUR").is_ok_and(|v| v == "0") {
         params.neighbour_check = false;
     }
-    let v = verdicts(&Input { observations: obs }, &params).unwrap();
+    let v = verdicts(
+        &Input {
+            observations: obs,
+            noise_px: Some(0.5),
+        },
+        &params,
+    )
+    .unwrap();
     let n = obs.points();
     let t_range = (obs.times_s[0], *obs.times_s.last().unwrap());
     let mut pos: Vec<Option<P3>> = vec![None; n];
@@ -174,9 +181,9 @@ fn main() {
         let frames: Vec<usize> = obs.tracks.track(p).iter().map(|t| t.0).collect();
         let sd = asfm_rayspace::triangulate::position_covariance(&x, &frames, cams, 0.5)
             .map_or(f64::NAN, |c| c.symmetric_eigen().eigenvalues.max().sqrt());
-        let z = follows(own, &moving, params.noise_px);
+        let z = follows(own, &moving, params.noise_px.or(0.5));
         // s: the sensitivity sqrt(m̂ᵀ N_own m̂)/σ of the others' motion in own's track.
-        let s = follow_evidence(own, &moving, params.noise_px).s;
+        let s = follow_evidence(own, &moving, params.noise_px.or(0.5)).s;
         let true_moving_near = near
             .iter()
             .filter(|&&(_, q)| truth.point_part[q] != root)

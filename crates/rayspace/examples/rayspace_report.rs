@@ -26,16 +26,16 @@ fn main() {
     };
     let mut params = Params::default();
     if let Some(g) = arg(3) {
-        params.gamma_s_px = g;
+        params.gamma_s_px = asfm_types::PxLevel::Px(g);
     }
     if let Some(l) = arg(4) {
         params.depth_prior_weight = l;
     }
     if let Some(d) = arg(5) {
-        params.weight_scale_px = d;
+        params.weight_scale_px = asfm_types::PxLevel::Px(d);
     }
     if let Some(n) = arg(7) {
-        params.noise_px = n;
+        params.noise_px = asfm_types::PxLevel::Px(n);
     }
     match args.get(8).map(String::as_str) {
         Some("epipolar") => params.stationary_test = asfm_rayspace::StationaryTest::Epipolar,
@@ -92,6 +92,7 @@ fn main() {
     let rays = match run(
         &Input {
             observations: &scene.observations,
+            noise_px: Some(0.5),
         },
         &params,
         &asfm_types::NoProgress,
@@ -111,6 +112,7 @@ fn main() {
     for _ in 0..repeat {
         let input = Input {
             observations: &scene.observations,
+            noise_px: Some(0.5),
         };
         let _ = run(&input, &params, &asfm_types::NoProgress);
     }
@@ -165,6 +167,7 @@ fn main() {
     let verdicts = asfm_rayspace::verdicts(
         &Input {
             observations: &scene.observations,
+            noise_px: Some(0.5),
         },
         &params,
     )

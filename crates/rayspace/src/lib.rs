@@ -90,7 +90,7 @@
 //! use asfm_rayspace::{run, Input, Params};
 //! let sim = asfm_sim::Params { frames: 20, points: 300, ..asfm_sim::Params::default() };
 //! let scene = asfm_sim::run(&asfm_sim::Input::default(), &sim, &asfm_types::NoProgress).unwrap();
-//! let input = Input { observations: &scene.observations };
+//! let input = Input { observations: &scene.observations, noise_px: Some(0.5) };
 //! let rays = run(&input, &Params::default(), &asfm_types::NoProgress).unwrap();
 //! assert_eq!(rays.points.len(), 300);
 //! let m = asfm_rayspace::stage_metrics(&rays, &scene.truth);
@@ -112,21 +112,46 @@ pub use metrics::{RaySpaceMetrics, stage_metrics};
 
 use asfm_types::geom::{P3, V3};
 use asfm_types::{
-    Artifact, Camera, CameraRefinement, Observations, PointRays, PosePrior, Progress, RaySpace,
-    RayStatus, Sighting3, ValidationError,
+    Artifact, Camera, CameraRefinement, Observations, PointRays, PosePrior, Progress, PxLevel,
+    RaySpace, RayStatus, Sighting3, ValidationError,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use triangulate::Triangulation;
 
 /// Bump when the output changes for the same input and params.
-pub const STAGE_VERSION: u32 = 5;
+pub const STAGE_VERSION: u32 = 6;
 
 /// The artifacts rayspace reads.
 #[derive(Debug, Clone, Copy)]
 pub struct Input<'a> {
     /// The tracks and the known cameras (required).
     pub observations: &'a Observations,
+    /// The tracks' measured noise σ, pixels (the screen stage's; `None`: measured here by
+    /// [`asfm_screen`] when a level is `auto`).
+    pub noise_px: Option<f64>,
+}
+
+/// The params resolved against the input's noise (measured here when it carries none and a
+/// level asks for it).
+fn resolve(input: &Input<'_>, params: &Params) -> Result<Resolved, Error> {
+    let sigma = match (params.noise_px, input.noise_px) {
+        (PxLevel::Px(s), _) | (PxLevel::Auto, Some(s)) => s,
+        (PxLevel::Auto, None) => {
+            let screen = asfm_screen::run(
+                &asfm_screen::Input {
+                    observations: input.observations,
+                },
+                &asfm_screen::Params::default(),
+                &asfm_types::NoProgress,
+            )
+            .map_err(|e| Error::Noise(e.to_string()))?;
+            screen.noise.sigma_px
+        }
+    };
+    let r = params.resolve(sigma);
+    r.validate()?;
+    Ok(r)
 }
 
 /// Which depth the smoothing of a moving point is pulled toward (the gauge of eq. 2).
@@ -178,31 +203,38 @@ pub enum ComovingTest {
     Chi2,
 }
 
-/// Parameters of the rayspace stage.
+/// Parameters of the rayspace stage. `L` is how its three pixel levels are held: as the
+/// user gives them ([`PxLevel`]: `"auto"` or a number; the default) or resolved to pixels
+/// against the measured noise ([`Resolved`], [`Params::resolve`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct Params {
+#[serde(bound(
+    serialize = "L: Serialize",
+    deserialize = "L: Deserialize<'de>, Params<L>: Default"
+))]
+pub struct Params<L = PxLevel> {
     /// γs: a point is stationary only when its epipolar score (mean distance of each sighting
-    /// from the previous sighting's epipolar line) is below this, pixels, > 0. Default 1.5
-    /// (3σ for the default σ = 0.5 px: the largest score of a main-body point on the default
-    /// NMC and fly-by is 0.9 and 1.3 px). Scale it with σ.
-    pub gamma_s_px: f64,
+    /// from the previous sighting's epipolar line) is below this, pixels, > 0. Default
+    /// `auto` = 3σ (at σ = 0.5 px the largest score of a main-body point on the default NMC
+    /// and fly-by is 0.9 and 1.3 px).
+    pub gamma_s_px: L,
     /// The per-track stationarity test. Default `epipolar_reprojection_and_motion`.
     pub stationary_test: StationaryTest,
     /// σ: the pixel noise (per coordinate) the reprojection test expects, pixels, > 0.
-    /// Default 0.5 (the sim default).
-    pub noise_px: f64,
+    /// Default `auto`: the screen stage's measured σ ([`Input::noise_px`]; measured here by
+    /// [`asfm_screen`] when the input carries none).
+    pub noise_px: L,
     /// z: the one-sided normal quantile of the χ² test on the reprojection residuals
     /// (Wilson–Hilferty): a fixed point passes when `Σ ‖r‖² / σ² < χ²_{1−α}(2n − 3)`, with
     /// n sightings. Unitless, > 0. Default 3.09 (α = 0.001: one main-body point in a
     /// thousand is rejected).
     pub reprojection_z: f64,
     /// d_ω: the epipolar distance at which the smoothing weight ω = 1 / (1 + (d / d_ω)²) of a
-    /// link halves, pixels, > 0. Default 1 (2σ at the default σ = 0.5 px: a link that moves
-    /// less than the noise counts as still). On the default scenes 0.5-32 px change the
+    /// link halves, pixels, > 0. Default `auto` = 2σ (a link that moves less than the noise
+    /// counts as still). On the default scenes 0.5-32 px change the
     /// moving-point error by under 25 %, with no value best on both routes; smaller values
     /// hold a momentarily still point closer to its static location.
-    pub weight_scale_px: f64,
+    pub weight_scale_px: L,
     /// The depth prior of moving points. Default `static_triangulation`.
     pub depth_prior: DepthPrior,
     /// d: the degree of the polynomial motion the likelihood-ratio test of
@@ -289,14 +321,78 @@ pub struct Params {
     pub refine_max_iterations: usize,
 }
 
+/// [`Params`] with every pixel level resolved (what the method runs on).
+pub type Resolved = Params<f64>;
+
+/// γs in units of σ when `gamma_s_px = "auto"`.
+pub const GAMMA_S_SIGMAS: f64 = 3.0;
+/// d_ω in units of σ when `weight_scale_px = "auto"`.
+pub const WEIGHT_SCALE_SIGMAS: f64 = 2.0;
+
+impl Params {
+    /// The levels in pixels for the measured noise `sigma_px`: σ = `noise_px` or the measured
+    /// one, γs = `gamma_s_px` or 3σ, d_ω = `weight_scale_px` or 2σ.
+    pub fn resolve(&self, sigma_px: f64) -> Resolved {
+        let sigma = self.noise_px.or(sigma_px);
+        Params {
+            gamma_s_px: self.gamma_s_px.or(GAMMA_S_SIGMAS * sigma),
+            noise_px: sigma,
+            weight_scale_px: self.weight_scale_px.or(WEIGHT_SCALE_SIGMAS * sigma),
+            stationary_test: self.stationary_test,
+            reprojection_z: self.reprojection_z,
+            depth_prior: self.depth_prior,
+            motion_degree: self.motion_degree,
+            neighbour_check: self.neighbour_check,
+            patch_test: self.patch_test,
+            patch_neighbours: self.patch_neighbours,
+            patch_follow_z: self.patch_follow_z,
+            isolation_factor: self.isolation_factor,
+            reprojection_refined: self.reprojection_refined,
+            neighbourhood_test: self.neighbourhood_test,
+            neighbours: self.neighbours,
+            neighbour_comoving_test: self.neighbour_comoving_test,
+            neighbour_comoving_sigmas: self.neighbour_comoving_sigmas,
+            neighbour_min_common_frames: self.neighbour_min_common_frames,
+            depth_prior_weight: self.depth_prior_weight,
+            refine_cameras: self.refine_cameras,
+            refine_rounds: self.refine_rounds,
+            refine_max_iterations: self.refine_max_iterations,
+        }
+    }
+
+    /// Checks every field; the error names the bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        for (field, level) in [
+            ("gamma_s_px", self.gamma_s_px),
+            ("noise_px", self.noise_px),
+            ("weight_scale_px", self.weight_scale_px),
+        ] {
+            if let Some(problem) = level.problem() {
+                return Err(Error::InvalidParam {
+                    field: field.into(),
+                    problem,
+                });
+            }
+        }
+        self.resolve(1.0).validate()
+    }
+}
+
+impl Default for Resolved {
+    /// The defaults resolved at the sim's default σ = 0.5 px.
+    fn default() -> Self {
+        Params::default().resolve(0.5)
+    }
+}
+
 impl Default for Params {
     fn default() -> Self {
         Self {
-            gamma_s_px: 1.5,
+            gamma_s_px: PxLevel::Auto,
             stationary_test: StationaryTest::EpipolarReprojectionAndMotion,
-            noise_px: 0.5,
+            noise_px: PxLevel::Auto,
             reprojection_z: 3.09,
-            weight_scale_px: 1.0,
+            weight_scale_px: PxLevel::Auto,
             depth_prior: DepthPrior::StaticTriangulation,
             motion_degree: 2,
             neighbour_check: true,
@@ -318,7 +414,7 @@ impl Default for Params {
     }
 }
 
-impl Params {
+impl Resolved {
     /// Checks every field; the error names the bad one.
     pub fn validate(&self) -> Result<(), Error> {
         let positive = |field: &str, v: f64| {
@@ -391,6 +487,9 @@ pub enum Error {
         /// What is wrong.
         problem: String,
     },
+    /// The noise could not be measured (and was not given).
+    #[error("rayspace: {0}")]
+    Noise(String),
     /// The observations have no cameras: ray space needs the known route.
     #[error(
         "rayspace: the observations have no cameras (affine tracks); rayspace needs the known camera route"
@@ -442,7 +541,7 @@ fn reprojection_passes(
     frames: &[usize],
     uvs: &[[f64; 2]],
     cams: &[Camera],
-    params: &Params,
+    params: &Resolved,
 ) -> bool {
     let mut sum_sq = 0.0;
     let mut jtj = nalgebra::Matrix3::zeros();
@@ -472,7 +571,7 @@ fn reprojection_passes_widened(
     s: &Scored,
     cams: &[Camera],
     frame_px: &[f64],
-    params: &Params,
+    params: &Resolved,
 ) -> bool {
     let Triangulation::Point { p_in_w, min_depth } = s.triangulation else {
         return false;
@@ -499,7 +598,7 @@ fn reprojection_passes_widened(
     sum_sq < chi2_quantile(dof, params.reprojection_z)
 }
 
-fn score_point(obs: &Observations, cams: &[Camera], p: usize, params: &Params) -> Option<Scored> {
+fn score_point(obs: &Observations, cams: &[Camera], p: usize, params: &Resolved) -> Option<Scored> {
     let tracks = &obs.tracks;
     let mut frames = Vec::new();
     let mut uvs = Vec::new();
@@ -614,7 +713,7 @@ fn smooth_point(
     p: usize,
     s: &Scored,
     scene_depth: &[f64],
-    params: &Params,
+    params: &Resolved,
 ) -> Result<PointRays, Error> {
     let behind_static =
         matches!(s.triangulation, Triangulation::Point { min_depth, .. } if min_depth <= 0.0);
@@ -709,7 +808,7 @@ fn patch_moving(
     cams: &[Camera],
     scored: &[Option<Scored>],
     candidates: &[bool],
-    params: &Params,
+    params: &Resolved,
 ) -> (Vec<bool>, Vec<bool>, Vec<bool>) {
     let positions: Vec<Option<P3>> = scored
         .iter()
@@ -893,7 +992,7 @@ fn classify(
     obs: &Observations,
     cams: &[Camera],
     scored: &mut [Option<Scored>],
-    params: &Params,
+    params: &Resolved,
 ) -> Vec<Verdict> {
     let npts = scored.len();
     let mut verdicts: Vec<Verdict> = scored
@@ -993,7 +1092,7 @@ fn neighbourhood_tests(
     cams: &[Camera],
     scored: &[Option<Scored>],
     verdicts: &[Verdict],
-    params: &Params,
+    params: &Resolved,
 ) -> (Vec<bool>, Vec<bool>) {
     let n = scored.len();
     let located: Vec<Option<P3>> = scored
@@ -1159,6 +1258,7 @@ pub fn verdicts(input: &Input<'_>, params: &Params) -> Result<Vec<Verdict>, Erro
     let obs = input.observations;
     obs.validate()?;
     let given = obs.cameras.as_deref().ok_or(Error::NoCameras)?;
+    let params = &resolve(input, params)?;
     let refined = refine_cameras(obs, given, params, &asfm_types::NoProgress);
     let (cams, params) = final_cameras(given, &refined, params);
     let mut scored: Vec<Option<Scored>> = (0..obs.points())
@@ -1170,7 +1270,7 @@ pub fn verdicts(input: &Input<'_>, params: &Params) -> Result<Vec<Verdict>, Erro
 
 /// The params of a decision when the cameras' poses are known to `pose_px` pixels (the
 /// largest pixel equivalent over the frames): σ' = √(σ² + pose_px²), γs scaled by σ'/σ.
-fn widened(params: &Params, pose_px: f64) -> Params {
+fn widened(params: &Resolved, pose_px: f64) -> Resolved {
     let noise = (params.noise_px.powi(2) + pose_px.powi(2)).sqrt();
     Params {
         noise_px: noise,
@@ -1219,7 +1319,7 @@ fn triangulation_depths(frames: usize, scored: &[Option<Scored>]) -> Vec<f64> {
 fn refine_cameras(
     obs: &Observations,
     given: &[Camera],
-    params: &Params,
+    params: &Resolved,
     progress: &dyn Progress,
 ) -> Option<(CameraRefinement, f64)> {
     if !params.refine_cameras {
@@ -1361,8 +1461,8 @@ fn refine_cameras(
 fn final_cameras<'a>(
     given: &'a [Camera],
     refined: &'a Option<(CameraRefinement, f64)>,
-    params: &Params,
-) -> (&'a [Camera], Params) {
+    params: &Resolved,
+) -> (&'a [Camera], Resolved) {
     match refined {
         Some((r, pose_px)) => (&r.cameras, widened(params, *pose_px)),
         None => (given, params.clone()),
@@ -1385,6 +1485,8 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
     params.validate()?;
     let obs = input.observations;
     obs.validate()?;
+    let params = &resolve(input, params)?;
+    let track_noise_px = params.noise_px;
     let given = obs.cameras.as_deref().ok_or(Error::NoCameras)?;
     let npts = obs.points();
     let refined = refine_cameras(obs, given, params, progress);
@@ -1423,6 +1525,7 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
     Ok(RaySpace {
         points: points?,
         gamma_s_px: params.gamma_s_px,
+        noise_px: track_noise_px,
         refinement: refined.map(|(r, _)| r),
     })
 }
@@ -1492,7 +1595,10 @@ mod tests {
 
     fn run_default(obs: &Observations) -> RaySpace {
         run(
-            &Input { observations: obs },
+            &Input {
+                observations: obs,
+                noise_px: Some(0.5),
+            },
             &Params::default(),
             &NoProgress,
         )
@@ -1574,10 +1680,18 @@ mod tests {
         let obs = observations(cams, vec![px]);
         let still_error = |weight_scale_px: f64| {
             let params = Params {
-                weight_scale_px,
+                weight_scale_px: PxLevel::Px(weight_scale_px),
                 ..Params::default()
             };
-            let rs = run(&Input { observations: &obs }, &params, &NoProgress).unwrap();
+            let rs = run(
+                &Input {
+                    observations: &obs,
+                    noise_px: Some(0.5),
+                },
+                &params,
+                &NoProgress,
+            )
+            .unwrap();
             assert!(!rs.points[0].stationary);
             let e = &rs.points[0].estimates;
             (22..38)
@@ -1586,7 +1700,7 @@ mod tests {
                 / 16.0
         };
         let sharp = still_error(0.5);
-        let default = still_error(Params::default().weight_scale_px);
+        let default = still_error(Resolved::default().weight_scale_px);
         let flat = still_error(1e6);
         // ω is what holds it: near-uniform weights let the still stretch drift.
         assert!(
@@ -1663,14 +1777,24 @@ mod tests {
             depth_prior_weight: 0.0,
             ..Params::default()
         };
-        match run(&Input { observations: &obs }, &bad, &NoProgress) {
+        match run(
+            &Input {
+                observations: &obs,
+                noise_px: Some(0.5),
+            },
+            &bad,
+            &NoProgress,
+        ) {
             Err(Error::InvalidParam { field, .. }) => assert_eq!(field, "depth_prior_weight"),
             other => panic!("expected InvalidParam, got {other:?}"),
         }
         obs.cameras = None;
         assert!(matches!(
             run(
-                &Input { observations: &obs },
+                &Input {
+                    observations: &obs,
+                    noise_px: Some(0.5)
+                },
                 &Params::default(),
                 &NoProgress
             ),
@@ -1774,7 +1898,7 @@ mod tests {
         );
         assert!(joint > 3.0 * max, "joint {joint}, largest single {max}");
         // At σ = 0.5 px no point alone reaches its χ²(6) quantile, the patch passes χ²(12).
-        let z = Params::default().reprojection_z;
+        let z = Resolved::default().reprojection_z;
         eprintln!(
             "singles {singles:?} joint {joint} q6 {} q12 {}",
             chi2_quantile(6.0, z),
@@ -1813,7 +1937,7 @@ mod tests {
             .filter(|(i, _)| *i != 4)
             .map(|(_, s)| s)
             .collect();
-        let z = Params::default().reprojection_z;
+        let z = Resolved::default().reprojection_z;
         let along = motion::follow_evidence(&moving[4], &others, 0.5);
         assert!(along.spread >= 1.0, "{along:?}");
         assert!(along.s > 2.0 * z * along.spread, "{along:?}");

@@ -66,7 +66,10 @@ fn refinement_against_the_main_body_removes_most_of_the_pose_error() {
     let obs = &out.observations;
     let truth = out.truth.w_from_cam.as_ref().unwrap();
     let rays = run(
-        &Input { observations: obs },
+        &Input {
+            observations: obs,
+            noise_px: Some(0.5),
+        },
         &Params::default(),
         &NoProgress,
     )
@@ -140,6 +143,7 @@ fn exact_poses_and_refinement_off_leave_the_cameras_alone() {
     let rays = run(
         &Input {
             observations: &exact.observations,
+            noise_px: Some(0.5),
         },
         &Params::default(),
         &NoProgress,
@@ -154,6 +158,7 @@ fn exact_poses_and_refinement_off_leave_the_cameras_alone() {
     let rays = run(
         &Input {
             observations: &noisy.observations,
+            noise_px: Some(0.5),
         },
         &off,
         &NoProgress,

@@ -24,6 +24,7 @@ fn rayspace(scene: &asfm_sim::Output, params: &Params) -> (RaySpace, RaySpaceMet
     let rs = run(
         &Input {
             observations: &scene.observations,
+            noise_px: Some(0.5),
         },
         params,
         &NoProgress,
@@ -37,8 +38,8 @@ fn rayspace(scene: &asfm_sim::Output, params: &Params) -> (RaySpace, RaySpaceMet
 /// Params for noise-free tracks: γs and σ at 10⁻³ px.
 fn noise_free() -> Params {
     Params {
-        gamma_s_px: 1e-3,
-        noise_px: 1e-3,
+        gamma_s_px: asfm_types::PxLevel::Px(1e-3),
+        noise_px: asfm_types::PxLevel::Px(1e-3),
         ..Params::default()
     }
 }
@@ -178,6 +179,7 @@ fn verdicts_name_exactly_the_stationary_points() {
     let s = asfm_sim::run(&asfm_sim::Input::default(), &sim, &NoProgress).unwrap();
     let input = Input {
         observations: &s.observations,
+        noise_px: Some(0.5),
     };
     let rs = run(&input, &Params::default(), &NoProgress).unwrap();
     let verdicts = asfm_rayspace::verdicts(&input, &Params::default()).unwrap();
@@ -249,6 +251,7 @@ fn output_is_identical_for_any_thread_count() {
     let s = asfm_sim::run(&asfm_sim::Input::default(), &sim, &NoProgress).unwrap();
     let input = Input {
         observations: &s.observations,
+        noise_px: Some(0.5),
     };
     let in_pool = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
@@ -303,6 +306,7 @@ fn stage_metrics_count_and_measure_what_they_say() {
     let rs = RaySpace {
         points,
         gamma_s_px: 1.0,
+        noise_px: 0.5,
         refinement: None,
     };
     let seen: Vec<usize> = (0..tracks.points())

@@ -137,6 +137,7 @@ pub fn rayspace_from_positions(
     RaySpace {
         points,
         gamma_s_px: 1.0,
+        noise_px: 0.5,
         refinement: None,
     }
 }

@@ -16,6 +16,7 @@ fn scene(points: usize) -> (asfm_sim::Output, asfm_types::RaySpace) {
     let rs = asfm_rayspace::run(
         &asfm_rayspace::Input {
             observations: &scene.observations,
+            noise_px: Some(0.5),
         },
         &asfm_rayspace::Params::default(),
         &asfm_types::NoProgress,

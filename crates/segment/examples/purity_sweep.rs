@@ -50,6 +50,7 @@ fn main() {
             asfm_rayspace::run(
                 &asfm_rayspace::Input {
                     observations: &scene.observations,
+                    noise_px: Some(0.5),
                 },
                 &asfm_rayspace::Params::default(),
                 &asfm_types::NoProgress,

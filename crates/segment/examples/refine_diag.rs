@@ -28,7 +28,10 @@ fn main() {
             asfm_sim::run(&asfm_sim::Input::default(), &sim, &asfm_types::NoProgress).unwrap();
         let obs = &scene.observations;
         let rs = asfm_rayspace::run(
-            &asfm_rayspace::Input { observations: obs },
+            &asfm_rayspace::Input {
+                observations: obs,
+                noise_px: Some(0.5),
+            },
             &asfm_rayspace::Params::default(),
             &asfm_types::NoProgress,
         )

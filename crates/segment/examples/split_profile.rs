@@ -41,6 +41,7 @@ fn main() {
     let rs = asfm_rayspace::run(
         &asfm_rayspace::Input {
             observations: &scene.observations,
+            noise_px: Some(0.5),
         },
         &asfm_rayspace::Params::default(),
         &asfm_types::NoProgress,

@@ -121,7 +121,7 @@ use spectral::Split;
 /// replaces single-vector Lanczos: the eigenvectors agree to the 1e-8 residual tolerance, not
 /// bit for bit, and the labels were unchanged on every scene `asfm-peers --fingerprint` checks;
 /// 6: tracks without cameras are segmented by RSIM and k-subspaces refinement, not LSA).
-pub const STAGE_VERSION: u32 = 6;
+pub const STAGE_VERSION: u32 = 7;
 
 /// The artifacts the segment stage reads.
 #[derive(Debug, Clone, Copy)]
@@ -827,12 +827,15 @@ fn main_body_points(obs: &Observations, rayspace: Option<&RaySpace>, params: &Pa
             if !pr.stationary {
                 return false;
             }
+            let max_rms = params
+                .main_body_max_rms_px
+                .or(crate::params::MAIN_BODY_RMS_SIGMAS * rs.noise_px);
             let (MainBody::Checked, Some(cams), Some(x)) =
                 (params.main_body, obs.cameras.as_ref(), pr.static_position)
             else {
                 return true;
             };
-            static_rms_px(obs, cams, p, &x).is_some_and(|rms| rms <= params.main_body_max_rms_px)
+            static_rms_px(obs, cams, p, &x).is_some_and(|rms| rms <= max_rms)
         })
         .collect()
 }

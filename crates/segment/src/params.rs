@@ -3,6 +3,10 @@
 use crate::Error;
 use serde::{Deserialize, Serialize};
 
+/// The main-body RMS level in units of the tracks' σ when `main_body_max_rms_px = "auto"`:
+/// 1.2 px at σ = 0.5 px, the level of segment versions ≤ 6.
+pub const MAIN_BODY_RMS_SIGMAS: f64 = 2.4;
+
 /// The word `auto` in a config file (the untagged half of [`SegmentCount`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -114,9 +118,9 @@ pub struct Params {
     /// How the main body is found. Default `checked`.
     pub main_body: MainBody,
     /// Static-reprojection RMS above which a stationary-flagged point is not main body,
-    /// pixels. Default 1.2 (1.7 × the √2 σ RMS of a static point under the default σ = 0.5 px
-    /// noise; scale it with σ), range > 0.
-    pub main_body_max_rms_px: f64,
+    /// pixels: `"auto"` (default) = [`MAIN_BODY_RMS_SIGMAS`] × the rayspace's σ (1.7 × the
+    /// √2 σ RMS of a static point), or a number > 0.
+    pub main_body_max_rms_px: asfm_types::PxLevel,
     /// Pairs seeing fewer common frames get no affinity (range and rigidity). Default 5,
     /// range ≥ 2.
     pub min_common_frames: usize,
@@ -194,7 +198,7 @@ impl Default for Params {
             affinity: AffinityKind::Auto,
             method: Method::Kmeans,
             main_body: MainBody::Checked,
-            main_body_max_rms_px: 1.2,
+            main_body_max_rms_px: asfm_types::PxLevel::Auto,
             min_common_frames: 5,
             neighbours: 20,
             rigidity_candidates: 60,
@@ -235,11 +239,8 @@ impl Params {
         if self.k_max == 0 {
             return Err(bad("k_max", "must be at least 1"));
         }
-        if self.main_body_max_rms_px.is_nan() || self.main_body_max_rms_px <= 0.0 {
-            return Err(bad(
-                "main_body_max_rms_px",
-                format!("must be > 0 pixels, is {}", self.main_body_max_rms_px),
-            ));
+        if let Some(problem) = self.main_body_max_rms_px.problem() {
+            return Err(bad("main_body_max_rms_px", problem));
         }
         if self.min_common_frames < 2 {
             return Err(bad("min_common_frames", "must be at least 2"));

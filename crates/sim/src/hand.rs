@@ -245,6 +245,7 @@ impl HandTruth {
             points_in_part: Some(self.points_in_part.clone()),
             w_from_part: Some(w_from_part),
             outliers: Vec::new(),
+            noise_px: None,
             w_from_cam: None,
         }
     }

@@ -432,6 +432,7 @@ fn build_truth(
         ),
         w_from_part: Some(kin.w_from_part()),
         outliers,
+        noise_px: Some(params.noise_px),
         w_from_cam: None,
     }
 }

@@ -8,6 +8,7 @@
 //! |--------------------------|-----------------------|--------------|
 //! | `observations.asfm`      | [`Observations`]      | sim, import  |
 //! | `truth.asfm`             | [`GroundTruth`]       | sim, import  |
+//! | `screen.asfm`            | [`TrackScreen`]       | screen       |
 //! | `rayspace.asfm`          | [`RaySpace`]          | rayspace     |
 //! | `segmentation.asfm`      | [`Segmentation`]      | segment      |
 //! | `rigid.asfm`             | [`RigidBodies`]       | rigid        |
@@ -46,6 +47,7 @@ pub mod observations;
 pub mod progress;
 pub mod rayspace;
 pub mod rigid;
+pub mod screen;
 pub mod segmentation;
 pub mod truth;
 
@@ -58,6 +60,9 @@ pub use observations::{Camera, Intrinsics, Observations, PosePrior, TrajectoryMa
 pub use progress::{NoProgress, Progress};
 pub use rayspace::{CameraRefinement, PointRays, RaySpace, RayStatus, Sighting3};
 pub use rigid::{RigidBodies, RigidBody};
+pub use screen::{
+    NoiseEstimate, NoiseMethod, PxLevel, RejectReason, RejectedSighting, TrackScreen,
+};
 pub use segmentation::Segmentation;
 pub use truth::{ComponentTruth, GroundTruth, JointTruth, PartTruth};
 
@@ -101,11 +106,13 @@ pub enum ArtifactKind {
     Evaluation = 9,
     /// [`Factorization`]: affine factorization per segment.
     Factor = 10,
+    /// [`TrackScreen`]: the measured noise and the rejected sightings.
+    Screen = 11,
 }
 
 impl ArtifactKind {
     /// Every kind, in numeric order.
-    pub const ALL: [ArtifactKind; 10] = [
+    pub const ALL: [ArtifactKind; 11] = [
         ArtifactKind::Observations,
         ArtifactKind::Truth,
         ArtifactKind::RaySpace,
@@ -116,6 +123,7 @@ impl ArtifactKind {
         ArtifactKind::Model,
         ArtifactKind::Evaluation,
         ArtifactKind::Factor,
+        ArtifactKind::Screen,
     ];
 
     /// The numeric code stored in a file header.
@@ -146,6 +154,7 @@ impl ArtifactKind {
             ArtifactKind::Model => "model",
             ArtifactKind::Evaluation => "evaluation",
             ArtifactKind::Factor => "factor",
+            ArtifactKind::Screen => "screen",
         }
     }
 }

@@ -75,6 +75,9 @@ pub struct RaySpace {
     pub points: Vec<PointRays>,
     /// The stationarity threshold γs used, pixels.
     pub gamma_s_px: f64,
+    /// The track noise σ the stage's tests used (measured or given), pixels per coordinate;
+    /// later stages derive their levels from it. Added in artifact format version 3.
+    pub noise_px: f64,
     /// The refined cameras, when the stage refined them (`rayspace.refine_cameras` and a pose
     /// prior that is not exact); `None` when later stages use the observations' cameras.
     /// Added in artifact format version 2.

@@ -87,6 +87,9 @@ pub struct GroundTruth {
     pub w_from_part: Option<Vec<Vec<Iso3>>>,
     /// The sightings that are gross outliers (replaced by a random pixel), sorted.
     pub outliers: Vec<(FrameIdx, PointIdx)>,
+    /// The pixel noise σ (per coordinate) of the sightings that are not outliers, when known
+    /// (sim: `noise_px`). Added in artifact format version 3.
+    pub noise_px: Option<f64>,
     /// The true pose of every frame's camera (length F), when known; the observations'
     /// cameras may carry pose errors (sim `pose_noise_*`, `pose_drift_*`). Added in artifact
     /// format version 2.

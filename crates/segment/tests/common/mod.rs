@@ -17,7 +17,10 @@ pub fn sim_scene(params: &asfm_sim::Params) -> asfm_sim::Output {
 /// The real rayspace stage on the observations.
 pub fn rayspace(obs: &Observations) -> RaySpace {
     asfm_rayspace::run(
-        &asfm_rayspace::Input { observations: obs },
+        &asfm_rayspace::Input {
+            observations: obs,
+            noise_px: Some(0.5),
+        },
         &asfm_rayspace::Params::default(),
         &NoProgress,
     )
@@ -66,6 +69,7 @@ pub fn truth_rayspace(obs: &Observations, truth: &GroundTruth, sigma: f64, seed:
     RaySpace {
         points,
         gamma_s_px: 0.0,
+        noise_px: 0.5,
         refinement: None,
     }
 }

@@ -44,7 +44,10 @@ fn rayspace_cached(
         return serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()));
     }
     let rs = asfm_rayspace::run(
-        &asfm_rayspace::Input { observations: obs },
+        &asfm_rayspace::Input {
+            observations: obs,
+            noise_px: Some(0.5),
+        },
         &asfm_rayspace::Params::default(),
         &NoProgress,
     )

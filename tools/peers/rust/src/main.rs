@@ -217,6 +217,7 @@ fn scene() -> Result<Scene> {
     let rayspace = asfm_rayspace::run(
         &asfm_rayspace::Input {
             observations: &sim.observations,
+            noise_px: Some(0.5),
         },
         &asfm_rayspace::Params::default(),
         &NoProgress,
@@ -737,6 +738,7 @@ mod tests {
         let rs = asfm_rayspace::run(
             &asfm_rayspace::Input {
                 observations: &scene.observations,
+                noise_px: Some(0.5),
             },
             &asfm_rayspace::Params::default(),
             &NoProgress,
