@@ -18,17 +18,34 @@ fn write_figure(dir: &Path, name: &str, figure: &asfm_plot::Figure) -> Result<()
     Ok(())
 }
 
-/// Writes what a finished stage adds beside its artifacts.
+/// Writes every figure of a set that could be drawn; one that could not is skipped with a
+/// warning (`figure NAME skipped: WHY`) instead of failing the stage.
+fn write_figures(
+    dir: &Path,
+    stage: StageName,
+    set: Vec<asfm_plot::NamedFigure>,
+    warnings: &mut Vec<String>,
+) -> Result<(), Error> {
+    for (name, fig) in set {
+        match fig {
+            Ok(fig) => write_figure(dir, &name, &fig)?,
+            Err(e) => warnings.push(format!("{stage}: figure {name} skipped: {e}")),
+        }
+    }
+    Ok(())
+}
+
+/// Writes what a finished stage adds beside its artifacts and returns its warnings: the
+/// figures that could not be drawn, and a stage that found nothing (chain or articulate with
+/// no joint). Only a failure to write a file is an error: a run never dies on a figure, and
+/// `evaluation.json` is written before any figure is tried.
 pub(crate) fn after_stage(
     stage: StageName,
     _config: &Config,
     store: &mut Store,
-) -> Result<(), Error> {
+) -> Result<Vec<String>, Error> {
     let dir = store.dir().to_path_buf();
-    let plot = |e: &dyn std::fmt::Display| Error::Stage {
-        stage: format!("{stage} figures"),
-        reason: e.to_string(),
-    };
+    let mut warnings = Vec::new();
     match stage {
         StageName::Sim => {
             store.load::<Observations>("observations")?;
@@ -39,8 +56,31 @@ pub(crate) fn after_stage(
             let truth = store
                 .peek::<GroundTruth>("truth")
                 .ok_or(Error::Internal("truth"))?;
-            for (name, fig) in asfm_plot::sim_figures(obs, truth).map_err(|e| plot(&e))? {
-                write_figure(&dir, &name, &fig)?;
+            write_figures(
+                &dir,
+                stage,
+                asfm_plot::sim_figures(obs, truth),
+                &mut warnings,
+            )?;
+        }
+        StageName::Chain => {
+            let chain = store.get::<KinematicChain>("chain")?;
+            if chain.edges.is_empty() && chain.components > 1 {
+                warnings.push(format!(
+                    "chain: no joint found: none of the {} other components is linked to the                      root (isolated: {:?})",
+                    chain.components - 1,
+                    chain.isolated
+                ));
+            }
+        }
+        StageName::Articulate => {
+            let model = store.get::<ArticulatedModel>("model")?;
+            if model.joints.is_empty() {
+                warnings.push(format!(
+                    "articulate: the model has no joint ({} part{})",
+                    model.parts.len(),
+                    if model.parts.len() == 1 { "" } else { "s" }
+                ));
             }
         }
         StageName::Evaluate => {
@@ -48,8 +88,12 @@ pub(crate) fn after_stage(
             let eval = store
                 .peek::<Evaluation>("evaluation")
                 .ok_or(Error::Internal("evaluation"))?;
-            let mut json =
-                serde_json::to_vec_pretty(&evaluation_json(eval)).map_err(|e| plot(&e))?;
+            let mut json = serde_json::to_vec_pretty(&evaluation_json(eval)).map_err(|e| {
+                Error::Stage {
+                    stage: format!("{stage}"),
+                    reason: format!("evaluation.json: {e}"),
+                }
+            })?;
             json.push(b'\n');
             asfm_io::atomic_write(&dir.join("evaluation.json"), &json)?;
             store.load::<Observations>("observations")?;
@@ -63,16 +107,17 @@ pub(crate) fn after_stage(
                 store.peek::<GroundTruth>("truth"),
                 store.peek::<ArticulatedModel>("model"),
             ) {
-                for (name, fig) in
-                    asfm_plot::model_figures(obs, truth, model).map_err(|e| plot(&e))?
-                {
-                    write_figure(&dir, &name, &fig)?;
-                }
+                write_figures(
+                    &dir,
+                    stage,
+                    asfm_plot::model_figures(obs, truth, model),
+                    &mut warnings,
+                )?;
             }
         }
         _ => {}
     }
-    Ok(())
+    Ok(warnings)
 }
 
 /// One metric's value as users read it: counts as integers, flags as booleans, the rest as

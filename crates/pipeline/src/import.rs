@@ -69,8 +69,10 @@ pub fn import(
                 outputs,
                 status: StageStatus::Imported,
                 time_s,
+                warnings: vec![],
             },
         )]),
+        warnings: vec![],
     };
     manifest.save(&dir.join("manifest.json"))
 }

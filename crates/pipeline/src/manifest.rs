@@ -47,6 +47,11 @@ pub struct StageRecord {
     pub status: StageStatus,
     /// Wall time of the computation that made the outputs, seconds.
     pub time_s: f64,
+    /// What the stage could not do when it made its outputs (a figure it could not draw, no
+    /// joint found), one line each; kept so that a cached stage reports them again. Absent in
+    /// manifests written before it (read as none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 /// The manifest of a run folder.
@@ -59,6 +64,11 @@ pub struct Manifest {
     pub origin: String,
     /// Per stage.
     pub stages: BTreeMap<String, StageRecord>,
+    /// The warnings of the latest `asfm run` in this folder (the run report's, shown under
+    /// the stage table): figures skipped, stages that found nothing, a weak segmentation.
+    /// Absent in manifests written before it (read as none).
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 impl Manifest {

@@ -263,6 +263,7 @@ pub fn run(
             forced || options.only.is_some(),
             reporter,
         )?;
+        report.warnings.extend(stage_warnings(&manifest, StageName::Sim));
         report.outcomes.push(outcome);
     } else if source == StageName::Import {
         let rec = manifest.stages.get("import").cloned();
@@ -340,6 +341,7 @@ pub fn run(
             forced || options.only.is_some(),
             reporter,
         )?;
+        report.warnings.extend(stage_warnings(&manifest, stage));
         if stage == StageName::Evaluate {
             report.evaluation = Some(store.get::<Evaluation>("evaluation")?.clone());
         }
@@ -363,11 +365,21 @@ pub fn run(
             stop = true;
         }
     }
+    manifest.warnings = report.warnings.clone();
     manifest.save(&manifest_path)?;
     if report.evaluation.is_none() && store.has("evaluation") {
         report.evaluation = Some(store.get::<Evaluation>("evaluation")?.clone());
     }
     Ok(report)
+}
+
+/// The warnings a stage's record keeps (figures skipped, nothing found), for the run report.
+fn stage_warnings(manifest: &Manifest, stage: StageName) -> Vec<String> {
+    manifest
+        .stages
+        .get(stage.as_str())
+        .map(|r| r.warnings.clone())
+        .unwrap_or_default()
 }
 
 /// The warning for a segmentation that labels fewer than half of the `tracks` (`None` when it
@@ -536,7 +548,7 @@ fn run_stage(
     } else {
         StageStatus::Ran
     };
-    figures::after_stage(stage, config, store)?;
+    let warnings = figures::after_stage(stage, config, store)?;
     manifest.stages.insert(
         stage.as_str().into(),
         StageRecord {
@@ -553,6 +565,7 @@ fn run_stage(
                 .collect(),
             status,
             time_s,
+            warnings,
         },
     );
     let outcome = StageOutcome {

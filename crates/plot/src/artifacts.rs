@@ -215,56 +215,64 @@ pub fn joint_angles_figure(model: &ArticulatedModel, truth: &GroundTruth) -> Res
     joint_angles(&series, "True and recovered joint angles")
 }
 
+/// One figure of a run's set: its name (`figures/<name>.png|svg`) and the figure, or why it
+/// cannot be drawn (the pipeline skips it with a warning).
+pub type NamedFigure = (String, Result<Figure, Error>);
+
 /// The figures of the sim stage, named for `figures/<name>.png|svg`: `trajectory_mask`,
 /// `route` (when the cameras are known) and `truth_cloud` (middle frame, when the truth has
-/// 3D).
-pub fn sim_figures(
-    obs: &Observations,
-    truth: &GroundTruth,
-) -> Result<Vec<(String, Figure)>, Error> {
+/// 3D). Each comes with its own result, so one that cannot be drawn does not stop the others.
+pub fn sim_figures(obs: &Observations, truth: &GroundTruth) -> Vec<NamedFigure> {
     let mut out = vec![(
         "trajectory_mask".to_string(),
-        mask_figure(obs, Some(truth))?,
+        mask_figure(obs, Some(truth)),
     )];
     if obs.cameras.is_some() {
-        out.push(("route".into(), route_figure(obs)?));
+        out.push(("route".into(), route_figure(obs)));
     }
     if let Some(f) = truth.frames().filter(|&f| f > 0) {
-        out.push(("truth_cloud".into(), truth_cloud_figure(truth, f / 2)?));
+        out.push(("truth_cloud".into(), truth_cloud_figure(truth, f / 2)));
     }
-    Ok(out)
+    out
 }
 
 /// The figures of the evaluate stage, named for `figures/<name>.png|svg`, at the middle frame:
-/// `fig5a_truth_vs_recovered`, `fig5b_parts`, `fig5c_workspace` (the workspace is recomputed
-/// with evaluate's default parameters; left out when it cannot be computed) and
-/// `joint_angles` (left out when no joint is matched).
+/// `fig5b_parts` and, when the truth has motion (not a labels-only truth),
+/// `fig5a_truth_vs_recovered`, `fig5c_workspace` (the workspace recomputed with evaluate's
+/// default parameters) and `joint_angles` (the matched joints). Each comes with its own
+/// result: a figure that cannot be drawn (no points, no joint matched, ...) is an `Err` entry
+/// and does not stop the others.
 pub fn model_figures(
     obs: &Observations,
     truth: &GroundTruth,
     model: &ArticulatedModel,
-) -> Result<Vec<(String, Figure)>, Error> {
+) -> Vec<NamedFigure> {
     let frame = model.w_from_part.len() / 2;
     let mut out = Vec::new();
-    if truth.frames().is_some() {
+    let motion = truth.frames().is_some();
+    if motion {
         out.push((
             "fig5a_truth_vs_recovered".to_string(),
-            truth_vs_recovered_figure(obs, truth, model, frame)?,
+            truth_vs_recovered_figure(obs, truth, model, frame),
         ));
     }
     out.push((
         "fig5b_parts".into(),
-        parts_figure(model, Some(truth), frame)?,
+        parts_figure(model, Some(truth), frame),
     ));
-    let p = asfm_metrics::Params::default();
-    if let Ok(ws) =
-        asfm_metrics::workspace::workspace(truth, model, p.grid_m, p.sweep_steps, p.grid_padding)
-        && let Ok(fig) = workspace_figure(&ws)
-    {
-        out.push(("fig5c_workspace".into(), fig));
+    if motion {
+        let p = asfm_metrics::Params::default();
+        let ws = asfm_metrics::workspace::workspace(
+            truth,
+            model,
+            p.grid_m,
+            p.sweep_steps,
+            p.grid_padding,
+        )
+        .map_err(|e| Error::BadInput(format!("no workspace: {e}")))
+        .and_then(|ws| workspace_figure(&ws));
+        out.push(("fig5c_workspace".into(), ws));
+        out.push(("joint_angles".into(), joint_angles_figure(model, truth)));
     }
-    if let Ok(fig) = joint_angles_figure(model, truth) {
-        out.push(("joint_angles".into(), fig));
-    }
-    Ok(out)
+    out
 }

@@ -18,7 +18,8 @@
 //!   (Fig. 9).
 //!
 //! The run's sets: [`sim_figures`] (after sim) and [`model_figures`] (after evaluate) return
-//! `(name, Figure)` pairs for `figures/<name>.png|svg`.
+//! `(name, Result<Figure>)` pairs for `figures/<name>.png|svg`, one result per figure so that
+//! one that cannot be drawn does not stop the others.
 //!
 //! **Choices**: plotters 0.3.7 with the `ab_glyph` font backend and DejaVu Sans embedded from
 //! the `dejavu` crate, registered once per process, so no system font or fontconfig is needed.
@@ -37,7 +38,7 @@
 #![deny(missing_docs)]
 
 pub mod artifacts;
-pub use artifacts::{model_figures, sim_figures};
+pub use artifacts::{NamedFigure, model_figures, sim_figures};
 mod draw;
 mod plots2d;
 mod plots3d;

@@ -186,18 +186,55 @@ fn the_run_figure_sets_have_their_names() {
     };
     let out = asfm_sim::run(&asfm_sim::Input::default(), &p, &NoProgress).unwrap();
     let model = oracle_model(&out.truth).unwrap();
-    let names = |v: Vec<(String, Figure)>| v.into_iter().map(|(n, _)| n).collect::<Vec<_>>();
+    let names = |v: Vec<asfm_plot::NamedFigure>| {
+        v.into_iter()
+            .map(|(n, f)| {
+                f.unwrap_or_else(|e| panic!("{n}: {e}"));
+                n
+            })
+            .collect::<Vec<_>>()
+    };
     assert_eq!(
-        names(asfm_plot::sim_figures(&out.observations, &out.truth).unwrap()),
+        names(asfm_plot::sim_figures(&out.observations, &out.truth)),
         ["trajectory_mask", "route", "truth_cloud"]
     );
     assert_eq!(
-        names(asfm_plot::model_figures(&out.observations, &out.truth, &model).unwrap()),
+        names(asfm_plot::model_figures(&out.observations, &out.truth, &model)),
         [
             "fig5a_truth_vs_recovered",
             "fig5b_parts",
             "fig5c_workspace",
             "joint_angles"
         ]
+    );
+}
+
+#[test]
+fn a_model_without_joints_or_points_gives_per_figure_errors_not_one() {
+    let p = asfm_sim::Params {
+        frames: 12,
+        points: 400,
+        ..Default::default()
+    };
+    let out = asfm_sim::run(&asfm_sim::Input::default(), &p, &NoProgress).unwrap();
+    let mut model = oracle_model(&out.truth).unwrap();
+    model.joints.clear();
+    for part in &mut model.parts {
+        part.points.clear();
+    }
+    let figs = asfm_plot::model_figures(&out.observations, &out.truth, &model);
+    let failed: Vec<&str> = figs
+        .iter()
+        .filter(|(_, f)| f.is_err())
+        .map(|(n, _)| n.as_str())
+        .collect();
+    // No point of the model is seen, no joint is matched: those two cannot be drawn, the
+    // parts (their shapes) still can.
+    assert!(failed.contains(&"fig5a_truth_vs_recovered"), "{failed:?}");
+    assert!(failed.contains(&"joint_angles"), "{failed:?}");
+    assert!(
+        figs.iter()
+            .any(|(n, f)| n == "fig5b_parts" && f.is_ok()),
+        "{failed:?}"
     );
 }
