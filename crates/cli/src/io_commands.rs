@@ -75,9 +75,13 @@ pub fn import(args: ImportArgs) -> Result<()> {
             (m.observations, m.truth, notes)
         }
         (None, Some(tracks)) => {
-            let (o, t) =
-                asfm_io::import_csv(tracks, args.cameras.as_deref(), args.labels.as_deref())?;
-            (o, t, vec![])
+            let i = asfm_io::import_csv_noted(
+                tracks,
+                args.cameras.as_deref(),
+                args.labels.as_deref(),
+            )?;
+            let notes = i.notes();
+            (i.observations, i.truth, notes)
         }
         (None, None) => bail!("give --tracks FILE (CSV) or --mat FILE"),
     };

@@ -217,6 +217,68 @@ fn first_sighting_line(path: &Path, frame_id: u64, point_id: u64) -> u64 {
     0
 }
 
+/// What [`import_csv_noted`] read: the observations, the labels-only truth when labels were
+/// given, and what the files hold beyond the tracks (reported to the user, not an error).
+#[derive(Debug, Clone)]
+pub struct CsvImport {
+    /// The tracks (and cameras, when given).
+    pub observations: Observations,
+    /// The labels-only truth, when a labels file was given.
+    pub truth: Option<GroundTruth>,
+    /// Labels naming a point the tracks do not have (ignored: users label every model point,
+    /// seen or not).
+    pub labels_without_tracks: usize,
+    /// Frames of the cameras file in which the tracks have no sighting (kept as frames
+    /// without sightings: the frames of the observations are the cameras file's).
+    pub cameras_without_tracks: usize,
+    /// Rows repeating an earlier row's label or camera exactly (ignored).
+    pub repeated_rows: usize,
+}
+
+impl CsvImport {
+    /// One line per thing worth telling the user (extra labels, camera frames without
+    /// sightings, repeated rows); empty when there is none.
+    pub fn notes(&self) -> Vec<String> {
+        let mut notes = vec![];
+        if self.labels_without_tracks > 0 {
+            notes.push(format!(
+                "{} labelled point{} not in the tracks (ignored)",
+                self.labels_without_tracks,
+                plural(self.labels_without_tracks)
+            ));
+        }
+        if self.cameras_without_tracks > 0 {
+            notes.push(format!(
+                "{} camera frame{} with no sighting in the tracks (kept, empty)",
+                self.cameras_without_tracks,
+                plural(self.cameras_without_tracks)
+            ));
+        }
+        if self.repeated_rows > 0 {
+            notes.push(format!(
+                "{} repeated label or camera row{} (identical to an earlier one; ignored)",
+                self.repeated_rows,
+                plural(self.repeated_rows)
+            ));
+        }
+        notes
+    }
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 { "" } else { "s" }
+}
+
+/// [`import_csv_noted`] without the notes.
+pub fn import_csv(
+    tracks_path: &Path,
+    cameras_path: Option<&Path>,
+    labels_path: Option<&Path>,
+) -> Result<(Observations, Option<GroundTruth>), ImportError> {
+    let i = import_csv_noted(tracks_path, cameras_path, labels_path)?;
+    Ok((i.observations, i.truth))
+}
+
 /// Reads `frame,point,u,v` tracks, an optional cameras file and an optional `point,part`
 /// labels file. Frames are the cameras file's frames (sorted by frame number) or, without
 /// cameras, the frames named in the tracks; points are sorted by id and keep their ids in
@@ -225,15 +287,25 @@ fn first_sighting_line(path: &Path, frame_id: u64, point_id: u64) -> u64 {
 /// every point column). With labels, a labels-only truth comes back too (its root part is the
 /// part of the smallest label, by the convention that label 0 is the main body).
 ///
+/// The files are read as users write them: a labels file may name points the tracks do not
+/// have and a cameras file frames without sightings (both counted in the result); a row that
+/// repeats an earlier one exactly is ignored; only contradictions are errors (a point with
+/// two different labels, a frame with two different cameras).
+///
 /// The tracks file is streamed twice: once for the frame and point ids, once for the pixels,
 /// which go straight into the trajectory matrix, so memory is the matrix alone.
-pub fn import_csv(
+pub fn import_csv_noted(
     tracks_path: &Path,
     cameras_path: Option<&Path>,
     labels_path: Option<&Path>,
-) -> Result<(Observations, Option<GroundTruth>), ImportError> {
+) -> Result<CsvImport, ImportError> {
+    let mut repeated_rows = 0;
     let cameras = match cameras_path {
-        Some(p) => Some(read_cameras(p)?),
+        Some(p) => {
+            let (c, repeated) = read_cameras(p)?;
+            repeated_rows += repeated;
+            Some(c)
+        }
         None => None,
     };
     let path = tracks_path;
@@ -324,11 +396,27 @@ pub fn import_csv(
         source: format!("import:{}", tracks_path.display()),
     };
 
-    let truth = match labels_path {
-        Some(p) => Some(read_labels(p, &point_idx)?),
-        None => None,
+    let cameras_without_tracks = match &observations.cameras {
+        Some(_) => (0..observations.frames())
+            .filter(|&f| !observations.tracks.mask_row(f).iter().any(|v| *v))
+            .count(),
+        None => 0,
     };
-    Ok((observations, truth))
+    let (truth, labels_without_tracks) = match labels_path {
+        Some(p) => {
+            let (t, extra, repeated) = read_labels(p, &point_idx)?;
+            repeated_rows += repeated;
+            (Some(t), extra)
+        }
+        None => (None, 0),
+    };
+    Ok(CsvImport {
+        observations,
+        truth,
+        labels_without_tracks,
+        cameras_without_tracks,
+        repeated_rows,
+    })
 }
 
 /// The optional cameras.csv column of the attitude standard deviation, degrees per axis.
@@ -336,7 +424,8 @@ pub const PRIOR_ATTITUDE_COLUMN: &str = "sigma_att_deg";
 /// The optional cameras.csv column of the position standard deviation, units per axis.
 pub const PRIOR_POSITION_COLUMN: &str = "sigma_pos_units";
 
-fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
+/// The cameras by frame, and the number of rows repeating an earlier row's camera exactly.
+fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportError> {
     let cols = [
         "frame", "time_s", "px", "py", "pz", "qw", "qx", "qy", "qz", "fx", "fy", "cx", "cy",
         "width", "height",
@@ -356,7 +445,8 @@ fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
         ),
     ];
     let has_prior = prior_columns.iter().any(|(c, ..)| t.index(c).is_some());
-    let mut out = BTreeMap::new();
+    let mut out: BTreeMap<u64, (u64, Camera)> = BTreeMap::new();
+    let mut repeated = 0;
     for (record, (line, rec)) in t.rows.iter().enumerate() {
         let line = *line;
         let record = record + 1;
@@ -447,39 +537,67 @@ fn read_cameras(path: &Path) -> Result<BTreeMap<u64, Camera>, ImportError> {
             intrinsics,
             sun_in_w,
         };
-        if out.insert(frame, camera).is_some() {
-            return Err(bad(
-                path,
-                line,
-                "frame",
-                format!("frame {frame} has two cameras"),
-            ));
+        match out.get(&frame) {
+            Some((_, first)) if *first == camera => repeated += 1,
+            Some((first_line, _)) => {
+                return Err(bad(
+                    path,
+                    line,
+                    "frame",
+                    format!(
+                        "frame {frame} has two different cameras (the first on line {first_line}); \
+                         give one pose per frame"
+                    ),
+                ));
+            }
+            None => {
+                out.insert(frame, (line, camera));
+            }
         }
     }
-    Ok(out)
+    Ok((
+        out.into_iter().map(|(f, (_, c))| (f, c)).collect(),
+        repeated,
+    ))
 }
 
-fn read_labels(path: &Path, point_idx: &BTreeMap<u64, usize>) -> Result<GroundTruth, ImportError> {
+/// The labels-only truth of the tracked points, the number of labelled points the tracks do
+/// not have, and the number of rows repeating an earlier row exactly.
+fn read_labels(
+    path: &Path,
+    point_idx: &BTreeMap<u64, usize>,
+) -> Result<(GroundTruth, usize, usize), ImportError> {
     let t = Table::read(path, &["point", "part"])?;
-    let mut labels: Vec<Option<u64>> = vec![None; point_idx.len()];
+    let mut labels: Vec<Option<(u64, u64)>> = vec![None; point_idx.len()];
+    // Points absent from the tracks are still checked against themselves.
+    let mut extra: HashMap<u64, (u64, u64)> = HashMap::new();
+    let mut repeated = 0;
     for (line, rec) in &t.rows {
         let point = t.integer(*line, rec, "point")?;
         let part = t.integer(*line, rec, "part")?;
-        let Some(&p) = point_idx.get(&point) else {
-            return Err(bad(
-                path,
-                *line,
-                "point",
-                format!("point {point} does not appear in the tracks"),
-            ));
+        let slot = match point_idx.get(&point) {
+            Some(&p) => labels[p].as_mut(),
+            None => extra.get_mut(&point),
         };
-        if labels[p].replace(part).is_some() {
-            return Err(bad(
-                path,
-                *line,
-                "point",
-                format!("point {point} is labelled twice"),
-            ));
+        match slot {
+            Some((first, _)) if *first == part => repeated += 1,
+            Some((first, first_line)) => {
+                return Err(bad(
+                    path,
+                    *line,
+                    "part",
+                    format!(
+                        "point {point} is labelled {part} here and {first} on line {first_line}; \
+                         give each point one part"
+                    ),
+                ));
+            }
+            None => match point_idx.get(&point) {
+                Some(&p) => labels[p] = Some((part, *line)),
+                None => {
+                    extra.insert(point, (part, *line));
+                }
+            },
         }
     }
     if let Some(p) = labels.iter().position(|l| l.is_none()) {
@@ -494,8 +612,8 @@ fn read_labels(path: &Path, point_idx: &BTreeMap<u64, usize>) -> Result<GroundTr
             format!("point {id} of the tracks has no label; label every point"),
         ));
     }
-    let labels: Vec<u64> = labels.iter().map(|l| l.unwrap_or(0)).collect();
-    Ok(labels_truth(&labels))
+    let labels: Vec<u64> = labels.iter().map(|l| l.map_or(0, |(l, _)| l)).collect();
+    Ok((labels_truth(&labels), extra.len(), repeated))
 }
 
 /// A labels-only truth: one part (and one component) per distinct label, in increasing label

@@ -61,6 +61,9 @@ pub use container::{
     Digest, Error, FORMAT_VERSION, Header, MAGIC, Provenance, atomic_write, decode, digest_hex,
     encode, parse_header, read_artifact, read_header, write_artifact,
 };
-pub use import::{DenseMatrix, ImportError, MatImport, import_csv, import_mat, read_matrix};
+pub use import::{
+    CsvImport, DenseMatrix, ImportError, MatImport, import_csv, import_csv_noted, import_mat,
+    read_matrix,
+};
 pub use inspect::{InspectReport, inspect};
 pub use mat::{MatError, MatFile, MatVariable, read_mat};

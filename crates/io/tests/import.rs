@@ -2,7 +2,7 @@
 //! by file, line and column.
 
 use asfm_io::export::{cameras_csv, labels_csv, tracks_csv};
-use asfm_io::{ImportError, import_csv};
+use asfm_io::{ImportError, import_csv, import_csv_noted};
 use asfm_types::geom::{Iso3, V3};
 use asfm_types::{Artifact, Camera, Intrinsics, Observations, PosePrior, TrajectoryMatrix};
 use std::path::{Path, PathBuf};
@@ -188,13 +188,13 @@ fn each_bad_input_is_named_by_file_line_and_column() {
         "norm",
     );
 
-    let l = write(d, "labels.csv", "point,part\n1,0\n99,1\n");
+    let l = write(d, "labels.csv", "point,part\n1,0\n99,1\n1,2\n");
     expect_bad(
         import_csv(&t, None, Some(&l)).unwrap_err(),
         "labels.csv",
-        3,
-        "point",
-        "does not appear",
+        4,
+        "part",
+        "point 1 is labelled 2 here and 0 on line 2",
     );
 
     let ragged = write(d, "ragged.csv", "frame,point,u,v\n0,1,2\n");
@@ -348,4 +348,81 @@ fn a_bad_prior_value_names_the_line_the_column_and_the_record() {
         assert!(msg.contains("frame 3"), "{msg}");
         expect_bad(e, "cameras.csv", 5, "sigma_att_deg", "standard deviation");
     }
+}
+
+#[test]
+fn labels_for_untracked_points_are_accepted_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let t = write(d, "t.csv", "frame,point,u,v\n0,4,1,2\n0,8,3,4\n");
+    // Points 5, 6 and 7 are model points never tracked; 8 is labelled twice alike.
+    let l = write(
+        d,
+        "l.csv",
+        "point,part\n4,2\n5,2\n6,9\n8,0\n7,1\n8,0\n",
+    );
+    let i = import_csv_noted(&t, None, Some(&l)).unwrap();
+    assert_eq!(i.labels_without_tracks, 3);
+    assert_eq!(i.repeated_rows, 1);
+    let truth = i.truth.as_ref().unwrap();
+    // The truth covers the tracked points only; labels 9 and 1 (untracked) make no part.
+    assert_eq!(truth.point_part, vec![1, 0]);
+    assert_eq!(truth.parts.len(), 2);
+    let notes = i.notes();
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.contains("3 labelled points not in the tracks")),
+        "{notes:?}"
+    );
+    // A contradiction on an untracked point is still one.
+    let l = write(d, "l2.csv", "point,part\n4,2\n8,0\n5,1\n5,3\n");
+    expect_bad(
+        import_csv(&t, None, Some(&l)).unwrap_err(),
+        "l2.csv",
+        5,
+        "part",
+        "point 5 is labelled 3 here and 1 on line 4",
+    );
+}
+
+#[test]
+fn cameras_for_frames_without_sightings_are_accepted_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let obs = scene();
+    let t = write(d, "tracks.csv", &tracks_csv(&obs));
+    let mut cams = cameras_csv(&obs).unwrap();
+    let first = cams.lines().nth(1).unwrap().to_string();
+    // Frames 7 and 8 have no sighting; frame 0 is repeated exactly.
+    for f in [7, 8] {
+        cams.push_str(&format!("{f}{}\n", &first[1..]));
+    }
+    cams.push_str(&format!("{first}\n"));
+    let c = write(d, "cameras.csv", &cams);
+    let i = import_csv_noted(&t, Some(&c), None).unwrap();
+    assert_eq!(i.cameras_without_tracks, 2);
+    assert_eq!(i.repeated_rows, 1);
+    assert_eq!(i.observations.frames(), 5);
+    assert_eq!(i.observations.tracks.visible_count(), obs.tracks.visible_count());
+    i.observations.validate().unwrap();
+    assert!(
+        i.notes()
+            .iter()
+            .any(|n| n.contains("2 camera frames with no sighting")),
+        "{:?}",
+        i.notes()
+    );
+    // Two different poses for one frame are a contradiction.
+    let mut moved: Vec<String> = first.split(',').map(String::from).collect();
+    moved[2] = "-24.5".into(); // px
+    let c2 = write(d, "c2.csv", &format!("{cams}{}\n", moved.join(",")));
+    let lines = std::fs::read_to_string(&c2).unwrap().lines().count() as u64;
+    expect_bad(
+        import_csv(&t, Some(&c2), None).unwrap_err(),
+        "c2.csv",
+        lines,
+        "frame",
+        "frame 0 has two different cameras (the first on line 2)",
+    );
 }
