@@ -657,6 +657,9 @@ fn labels_truth(labels: &[u64]) -> GroundTruth {
         w_from_part: None,
         outliers: vec![],
         w_from_cam: None,
+        slides: vec![],
+        drifting: vec![],
+        redetected: vec![],
     }
 }
 

@@ -356,11 +356,7 @@ fn labels_for_untracked_points_are_accepted_and_counted() {
     let d = dir.path();
     let t = write(d, "t.csv", "frame,point,u,v\n0,4,1,2\n0,8,3,4\n");
     // Points 5, 6 and 7 are model points never tracked; 8 is labelled twice alike.
-    let l = write(
-        d,
-        "l.csv",
-        "point,part\n4,2\n5,2\n6,9\n8,0\n7,1\n8,0\n",
-    );
+    let l = write(d, "l.csv", "point,part\n4,2\n5,2\n6,9\n8,0\n7,1\n8,0\n");
     let i = import_csv_noted(&t, None, Some(&l)).unwrap();
     assert_eq!(i.labels_without_tracks, 3);
     assert_eq!(i.repeated_rows, 1);
@@ -404,7 +400,10 @@ fn cameras_for_frames_without_sightings_are_accepted_and_counted() {
     assert_eq!(i.cameras_without_tracks, 2);
     assert_eq!(i.repeated_rows, 1);
     assert_eq!(i.observations.frames(), 5);
-    assert_eq!(i.observations.tracks.visible_count(), obs.tracks.visible_count());
+    assert_eq!(
+        i.observations.tracks.visible_count(),
+        obs.tracks.visible_count()
+    );
     i.observations.validate().unwrap();
     assert!(
         i.notes()

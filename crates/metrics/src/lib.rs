@@ -72,7 +72,7 @@ use asfm_types::{
 use std::collections::BTreeMap;
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// Every metric key evaluate writes (besides `timing_s.<stage>`), in table order.
 pub const KEYS: &[&str] = &[
@@ -516,6 +516,17 @@ pub fn run_detailed(
     }
     if let Some(t) = truth {
         ev.set("segmentation.parts_truth", count(t.parts.len()));
+        // A slid track is scored as the part of the majority of its sightings.
+        let scored;
+        let t = if t.slides.is_empty() {
+            t
+        } else {
+            scored = GroundTruth {
+                point_part: t.scored_parts(&obs.tracks),
+                ..t.clone()
+            };
+            &scored
+        };
         if let Some(raw) = input.segmentation.or(seg_used) {
             ev.set("segmentation.purity", segmentation::purity(raw, t));
         }

@@ -302,6 +302,9 @@ fn labels_truth(point_part: &[usize]) -> GroundTruth {
         w_from_part: None,
         outliers: vec![],
         w_from_cam: None,
+        slides: vec![],
+        drifting: vec![],
+        redetected: vec![],
     }
 }
 

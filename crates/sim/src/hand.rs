@@ -246,6 +246,9 @@ impl HandTruth {
             w_from_part: Some(w_from_part),
             outliers: Vec::new(),
             w_from_cam: None,
+            slides: vec![],
+            drifting: vec![],
+            redetected: vec![],
         }
     }
 }

@@ -29,7 +29,8 @@
 //!
 //! **Determinism.** Points and thresholds come from ChaCha8 stream 0 of `seed`; the noise and
 //! outliers of frame f from stream f + 1, so frames run in parallel (rayon) and the output is
-//! identical for any thread count.
+//! identical for any thread count; the tracker defects ([`defects`]: slides, drift,
+//! re-detection, all off by default) from their own stream, after the frames.
 //!
 //! ```
 //! use asfm_sim::{run, summary, Input, Params, Route};
@@ -42,6 +43,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod defects;
 pub mod hand;
 pub mod params;
 pub mod points;
@@ -72,7 +74,7 @@ use visibility::{Fade, FrameScene, sight};
 pub use visibility::{Sighting, SightingCounts};
 
 /// Bump when the output changes for the same params.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// The artifacts sim reads: none (it is the first stage).
 #[derive(Debug, Clone, Copy, Default)]
@@ -236,11 +238,15 @@ pub fn run(_input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resu
     progress.start("sim: visibility", frames as u64);
     let mut uv = vec![[0.0, 0.0]; frames * npts];
     let mut visible = vec![false; frames * npts];
+    // The noiseless pixels, which the tracker defects need (a slid track follows another
+    // feature's projection).
+    let mut clean = vec![[0.0, 0.0]; frames * npts];
     let per_frame: Vec<(Vec<usize>, SightingCounts)> = uv
         .par_chunks_mut(npts)
         .zip(visible.par_chunks_mut(npts))
+        .zip(clean.par_chunks_mut(npts))
         .enumerate()
-        .map(|(f, (uv_row, vis_row))| {
+        .map(|(f, ((uv_row, vis_row), clean_row))| {
             let cam = &cams[f];
             let occluders = kin.occluders_in_w(f);
             let scene = FrameScene {
@@ -273,6 +279,7 @@ pub fn run(_input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resu
                         ]
                     }
                 };
+                clean_row[p] = px;
                 let du: f64 = rng.sample(StandardNormal);
                 let dv: f64 = rng.sample(StandardNormal);
                 let gross: f64 = rng.random();
@@ -295,10 +302,42 @@ pub fn run(_input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resu
     let counts = per_frame
         .iter()
         .fold(SightingCounts::default(), |a, (_, c)| a.merged(*c));
-    let outliers_per_frame: Vec<Vec<usize>> = per_frame.into_iter().map(|(o, _)| o).collect();
+    let mut outliers_per_frame: Vec<Vec<usize>> = per_frame.into_iter().map(|(o, _)| o).collect();
     progress.finish();
 
-    let tracks = TrajectoryMatrix::from_parts(frames, npts, uv, visible).ok_or_else(|| {
+    let (uv, visible, record) = if defects::any(params) {
+        let mut outlier = vec![false; frames * npts];
+        for (f, ps) in outliers_per_frame.iter().enumerate() {
+            for &p in ps {
+                outlier[f * npts + p] = true;
+            }
+        }
+        let mut t = defects::Tracks {
+            frames,
+            points: npts,
+            uv,
+            visible,
+            outlier,
+        };
+        let record = defects::apply(params, &mut t, &clean);
+        outliers_per_frame = (0..frames)
+            .map(|f| {
+                (0..t.points)
+                    .filter(|&p| t.outlier[f * t.points + p])
+                    .collect()
+            })
+            .collect();
+        (t.uv, t.visible, record)
+    } else {
+        let record = defects::Record {
+            origin: (0..npts).collect(),
+            ..Default::default()
+        };
+        (uv, visible, record)
+    };
+    drop(clean);
+    let columns = record.origin.len();
+    let tracks = TrajectoryMatrix::from_parts(frames, columns, uv, visible).ok_or_else(|| {
         Error::InvalidParam {
             field: "points".into(),
             problem: "internal size mismatch".into(),
@@ -313,7 +352,7 @@ pub fn run(_input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resu
             CameraKnowledge::Unknown => None,
         },
         tracks,
-        point_ids: (0..npts as u64).collect(),
+        point_ids: (0..columns as u64).collect(),
         source: match (params.camera, params.projection) {
             (CameraKnowledge::Known, Projection::Perspective) => {
                 format!("sim:{}", params.route.name())
@@ -334,7 +373,7 @@ pub fn run(_input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resu
             ),
         },
     };
-    let mut truth = build_truth(params, &kin, &model_points, &outliers_per_frame);
+    let mut truth = build_truth(params, &kin, &model_points, &outliers_per_frame, &record);
     truth.w_from_cam = Some(true_poses);
     Ok(Output {
         observations,
@@ -349,8 +388,13 @@ fn build_truth(
     kin: &Kinematics,
     model_points: &[points::ModelPoint],
     outliers_per_frame: &[Vec<usize>],
+    record: &defects::Record,
 ) -> GroundTruth {
     let sat = &params.satellite;
+    // One entry per column of the observations: a redetected column is its original point.
+    let columns: Vec<&points::ModelPoint> =
+        record.origin.iter().map(|&o| &model_points[o]).collect();
+    let model_points = columns.as_slice();
     let n = sat.components.len();
     let mut joint_of = vec![None; n];
     for (j, js) in sat.joints.iter().enumerate() {
@@ -433,5 +477,8 @@ fn build_truth(
         w_from_part: Some(kin.w_from_part()),
         outliers,
         w_from_cam: None,
+        slides: record.slides.clone(),
+        drifting: record.drifting.clone(),
+        redetected: record.redetected.clone(),
     }
 }

@@ -230,8 +230,23 @@ pub struct Params {
     /// Fraction of visible sightings replaced by a uniformly random pixel in the image (gross
     /// outliers), in [0, 1]. Default 0.
     pub outlier_fraction: f64,
-    /// Seed of every random draw (points, thresholds, noise, outliers, pose errors). Default 1.
+    /// Seed of every random draw (points, thresholds, noise, outliers, pose errors, tracker
+    /// defects). Default 1.
     pub seed: u64,
+    /// Share of the tracks (of the points seen at least once) that slide onto the image-nearest
+    /// other visible feature at a random frame and follow it, their offset kept, until that
+    /// feature is lost (docs/method/sim.md, "Tracker defects"), in [0, 1]. Default 0.
+    pub slide_fraction: f64,
+    /// Share of the tracks given a random-walk pixel drift of step [`Params::drift_px`], in
+    /// [0, 1]. Default 0.
+    pub drift_fraction: f64,
+    /// Standard deviation of each per-frame step of the drift, pixels per coordinate, ≥ 0.
+    /// Default 0.
+    pub drift_px: f64,
+    /// Whether a feature lost for at least one frame is found again under a new track id (a
+    /// new column of the observations for every visibility run after the first). Default
+    /// false.
+    pub redetect: bool,
     /// Per-frame random attitude error of the cameras written into the observations: each
     /// component of the rotation vector `δθ` (in w) is independent N(0, σ²), σ in degrees,
     /// ≥ 0. The truth keeps the true poses. Default 0 (exact poses).
@@ -303,6 +318,10 @@ impl Default for Params {
             noise_px: 0.5,
             outlier_fraction: 0.0,
             seed: 1,
+            slide_fraction: 0.0,
+            drift_fraction: 0.0,
+            drift_px: 0.0,
+            redetect: false,
             pose_noise_deg: 0.0,
             pose_noise_units: 0.0,
             pose_error_kind: PoseErrorKind::Random,
@@ -424,6 +443,9 @@ impl Params {
             1.0,
             "in [0, 1]",
         )?;
+        finite_in("slide_fraction", self.slide_fraction, 0.0, 1.0, "in [0, 1]")?;
+        finite_in("drift_fraction", self.drift_fraction, 0.0, 1.0, "in [0, 1]")?;
+        finite_in("drift_px", self.drift_px, 0.0, f64::MAX, "≥ 0 pixels")?;
         positive("nmc_semi_minor", self.nmc_semi_minor)?;
         finite_in(
             "nmc_phase_deg",

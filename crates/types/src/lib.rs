@@ -59,7 +59,7 @@ pub use progress::{NoProgress, Progress};
 pub use rayspace::{CameraRefinement, PointRays, RaySpace, RayStatus, Sighting3};
 pub use rigid::{RigidBodies, RigidBody};
 pub use segmentation::Segmentation;
-pub use truth::{ComponentTruth, GroundTruth, JointTruth, PartTruth};
+pub use truth::{ComponentTruth, GroundTruth, JointTruth, PartTruth, Slide};
 
 /// Geometry aliases used throughout asfm (f64 everywhere).
 pub mod geom {

@@ -61,6 +61,18 @@ pub struct PartTruth {
     pub joint: Option<JointIdx>,
 }
 
+/// A track that slid onto another feature (sim `slide_fraction`): from `frame` on, the
+/// track's sightings are those of `followed` (offset kept) until that feature is lost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Slide {
+    /// The track (column of the observations) that slid.
+    pub point: PointIdx,
+    /// The first frame whose sighting follows the other feature (the switch frame).
+    pub frame: FrameIdx,
+    /// The model point it follows from `frame` on (a column < the scene's model points).
+    pub followed: PointIdx,
+}
+
 /// The truth of a scene. Labels-only truths (from an imported labels file) leave the 3D fields
 /// empty: `w_from_part` and `points_in_part` are `None` and `joints` is empty.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,6 +103,20 @@ pub struct GroundTruth {
     /// cameras may carry pose errors (sim `pose_noise_*`, `pose_drift_*`). Added in artifact
     /// format version 2.
     pub w_from_cam: Option<Vec<Iso3>>,
+    /// The tracks that slid onto another feature, sorted by track (sim `slide_fraction`); the
+    /// per-point vectors describe a slid track's first piece, [`GroundTruth::sighting_part`]
+    /// each sighting. Added in artifact format version 3.
+    #[serde(default)]
+    pub slides: Vec<Slide>,
+    /// The tracks carrying a random-walk pixel drift, sorted (sim `drift_fraction`). Added in
+    /// artifact format version 3.
+    #[serde(default)]
+    pub drifting: Vec<PointIdx>,
+    /// The tracks that are a lost feature found again (sim `redetect`): (new column, the
+    /// original point), sorted by new column; the per-point vectors give a new column its
+    /// original point's entries. Added in artifact format version 3.
+    #[serde(default)]
+    pub redetected: Vec<(PointIdx, PointIdx)>,
 }
 
 impl GroundTruth {
@@ -125,6 +151,36 @@ impl GroundTruth {
         let joint = &self.joints[j];
         let parent_part = self.components[joint.parent_component].part;
         Some(poses[f][parent_part] * joint.location_in_parent)
+    }
+
+    /// The true part of the sighting of track `p` in frame `f`: the followed point's part from
+    /// a slide's switch frame on, else `point_part[p]`.
+    pub fn sighting_part(&self, f: FrameIdx, p: PointIdx) -> PartIdx {
+        match self.slides.binary_search_by_key(&p, |s| s.point) {
+            Ok(i) if f >= self.slides[i].frame => self
+                .point_part
+                .get(self.slides[i].followed)
+                .copied()
+                .unwrap_or(self.point_part[p]),
+            _ => self.point_part[p],
+        }
+    }
+
+    /// The part every track is scored as: `point_part`, except that a slid track takes the
+    /// part of the majority of its sightings in `tracks` (the first piece's on a tie).
+    pub fn scored_parts(&self, tracks: &crate::TrajectoryMatrix) -> Vec<PartIdx> {
+        let mut parts = self.point_part.clone();
+        for s in &self.slides {
+            if s.point >= parts.len() || s.point >= tracks.points() {
+                continue;
+            }
+            let seen = tracks.track(s.point);
+            let after = seen.iter().filter(|(f, _)| *f >= s.frame).count();
+            if 2 * after > seen.len() {
+                parts[s.point] = self.sighting_part(s.frame, s.point);
+            }
+        }
+        parts
     }
 
     /// Number of points P.
@@ -274,6 +330,34 @@ impl Artifact for GroundTruth {
                 || format!("({f}, {pt}) is outside the scene"),
             )?;
         }
+        for (n, sl) in self.slides.iter().enumerate() {
+            ensure(
+                sl.point < p
+                    && sl.followed < p
+                    && sl.followed != sl.point
+                    && frames.is_none_or(|fr| sl.frame < fr)
+                    && (n == 0 || self.slides[n - 1].point < sl.point),
+                k,
+                || format!("slides[{n}]"),
+                || format!("{sl:?} is outside the scene or out of order"),
+            )?;
+        }
+        for (n, &d) in self.drifting.iter().enumerate() {
+            ensure(
+                d < p && (n == 0 || self.drifting[n - 1] < d),
+                k,
+                || format!("drifting[{n}]"),
+                || format!("{d} is outside the scene or out of order"),
+            )?;
+        }
+        for (n, &(c, o)) in self.redetected.iter().enumerate() {
+            ensure(
+                c < p && o < c && (n == 0 || self.redetected[n - 1].0 < c),
+                k,
+                || format!("redetected[{n}]"),
+                || format!("({c}, {o}) is outside the scene or out of order"),
+            )?;
+        }
         Ok(())
     }
 
@@ -294,6 +378,12 @@ impl Artifact for GroundTruth {
                     .map_or("none (labels only)".into(), |f| f.to_string())
             ),
             format!("gross outlier sightings: {}", self.outliers.len()),
+            format!(
+                "slid tracks: {}, drifting tracks: {}, redetected tracks: {}",
+                self.slides.len(),
+                self.drifting.len(),
+                self.redetected.len()
+            ),
         ]
     }
 }
