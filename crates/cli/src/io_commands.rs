@@ -75,11 +75,8 @@ pub fn import(args: ImportArgs) -> Result<()> {
             (m.observations, m.truth, notes)
         }
         (None, Some(tracks)) => {
-            let i = asfm_io::import_csv_noted(
-                tracks,
-                args.cameras.as_deref(),
-                args.labels.as_deref(),
-            )?;
+            let i =
+                asfm_io::import_csv_noted(tracks, args.cameras.as_deref(), args.labels.as_deref())?;
             let notes = i.notes();
             (i.observations, i.truth, notes)
         }

@@ -11,8 +11,8 @@ use std::path::PathBuf;
 #[command(group(clap::ArgGroup::new("what").args(["preset", "file", "collect"]).required(true)))]
 pub struct SweepArgs {
     /// A built-in sweep: illumination (NMC and fly-by × θ, 26 runs), nmc-completion
-    /// (completion × θ, 91 runs) or pose-noise (route × random/drift × attitude × position
-    /// pose errors, 48 runs).
+    /// (completion × θ, 91 runs), pose-noise (route × random/drift × attitude × position
+    /// pose errors, 48 runs) or robustness (route × noise × gross outliers × slides, 64 runs).
     #[arg(long)]
     pub preset: Option<String>,
     /// A sweep file (TOML: name, [base], [[axis]] key + values; see docs/SWEEPS.md).

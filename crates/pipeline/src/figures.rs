@@ -88,12 +88,11 @@ pub(crate) fn after_stage(
             let eval = store
                 .peek::<Evaluation>("evaluation")
                 .ok_or(Error::Internal("evaluation"))?;
-            let mut json = serde_json::to_vec_pretty(&evaluation_json(eval)).map_err(|e| {
-                Error::Stage {
+            let mut json =
+                serde_json::to_vec_pretty(&evaluation_json(eval)).map_err(|e| Error::Stage {
                     stage: format!("{stage}"),
                     reason: format!("evaluation.json: {e}"),
-                }
-            })?;
+                })?;
             json.push(b'\n');
             asfm_io::atomic_write(&dir.join("evaluation.json"), &json)?;
             store.load::<Observations>("observations")?;

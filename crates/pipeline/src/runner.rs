@@ -263,7 +263,9 @@ pub fn run(
             forced || options.only.is_some(),
             reporter,
         )?;
-        report.warnings.extend(stage_warnings(&manifest, StageName::Sim));
+        report
+            .warnings
+            .extend(stage_warnings(&manifest, StageName::Sim));
         report.outcomes.push(outcome);
     } else if source == StageName::Import {
         let rec = manifest.stages.get("import").cloned();

@@ -51,7 +51,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// The built-in sweeps (`asfm sweep --preset NAME`).
-pub const PRESETS: [&str; 3] = ["illumination", "nmc-completion", "pose-noise"];
+pub const PRESETS: [&str; 4] = ["illumination", "nmc-completion", "pose-noise", "robustness"];
 
 /// One swept parameter: a config key (`sim.theta_deg`, `segment.k`, any key `--set` takes)
 /// and its values, in order.
@@ -249,6 +249,34 @@ impl Sweep {
                     Axis {
                         key: "sim.pose_noise_units".into(),
                         values: [0.0, 0.01, 0.05].map(toml::Value::Float).to_vec(),
+                    },
+                ],
+            },
+            "robustness" => Sweep {
+                name: "robustness".into(),
+                description: "Issue 21: tracks as a real tracker gives them: pixel noise σ \
+                              {0.25, 0.5, 1, 2} px × gross outliers {0, 5, 10, 20} % of the \
+                              sightings × slid tracks {0, 5} %, on both routes (64 runs), \
+                              with every other parameter at its default."
+                    .into(),
+                sets: vec![],
+                base: toml::Table::new(),
+                axes: vec![
+                    Axis {
+                        key: "sim.route".into(),
+                        values: vec!["nmc".into(), "flyby".into()],
+                    },
+                    Axis {
+                        key: "sim.noise_px".into(),
+                        values: [0.25, 0.5, 1.0, 2.0].map(toml::Value::Float).to_vec(),
+                    },
+                    Axis {
+                        key: "sim.outlier_fraction".into(),
+                        values: [0.0, 0.05, 0.1, 0.2].map(toml::Value::Float).to_vec(),
+                    },
+                    Axis {
+                        key: "sim.slide_fraction".into(),
+                        values: [0.0, 0.05].map(toml::Value::Float).to_vec(),
                     },
                 ],
             },
@@ -1481,6 +1509,94 @@ values = [-30, 0.5, 30]
                 .to_string()
                 .contains("illumination")
         );
+    }
+
+    #[test]
+    fn the_robustness_preset_has_its_64_runs() {
+        let runs = Sweep::preset("robustness").unwrap().plan().unwrap();
+        assert_eq!(runs.len(), 2 * 4 * 4 * 2);
+        let mut seen = std::collections::BTreeSet::new();
+        for r in &runs {
+            let s = &r.config.sim;
+            assert!([0.25, 0.5, 1.0, 2.0].contains(&s.noise_px), "{}", r.name);
+            assert!(
+                [0.0, 0.05, 0.1, 0.2].contains(&s.outlier_fraction),
+                "{}",
+                r.name
+            );
+            assert!([0.0, 0.05].contains(&s.slide_fraction), "{}", r.name);
+            // Nothing else of the defaults moves.
+            let d = asfm_sim::Params {
+                route: s.route,
+                noise_px: s.noise_px,
+                outlier_fraction: s.outlier_fraction,
+                slide_fraction: s.slide_fraction,
+                ..Default::default()
+            };
+            assert_eq!(*s, d, "{}", r.name);
+            seen.insert(format!(
+                "{}/{}/{}/{}",
+                s.route.name(),
+                s.noise_px,
+                s.outlier_fraction,
+                s.slide_fraction
+            ));
+        }
+        assert_eq!(seen.len(), 64, "every combination once");
+        assert_eq!(
+            runs[0].name,
+            "route=nmc+noise_px=0.25+outlier_fraction=0+slide_fraction=0"
+        );
+        assert_eq!(
+            runs[1].name,
+            "route=nmc+noise_px=0.25+outlier_fraction=0+slide_fraction=0.05"
+        );
+        let last = &runs[63].config.sim;
+        assert_eq!(last.route, asfm_sim::Route::Flyby);
+        assert_eq!(
+            (last.noise_px, last.outlier_fraction, last.slide_fraction),
+            (2.0, 0.2, 0.05)
+        );
+        assert_eq!(
+            runs[63].config.segment.k,
+            asfm_segment::SegmentCount::Fixed(10)
+        );
+    }
+
+    /// The robustness preset's first two rows (NMC, σ = 0.25 px, no outliers, without and
+    /// with 5 % slides) on a reduced scene, through the sweep runner: both run to an
+    /// evaluation and the summary has their rows.
+    #[test]
+    #[ignore = "a minute or more; run with --release -- --ignored"]
+    fn the_robustness_preset_first_rows_run() {
+        let mut sweep = Sweep::preset("robustness").unwrap();
+        for axis in sweep.axes.iter_mut() {
+            if axis.key != "sim.slide_fraction" {
+                axis.values.truncate(1);
+            }
+        }
+        sweep.sets = vec!["sim.points=600".into(), "sim.frames=40".into()];
+        let planned = sweep.plan().unwrap();
+        let full = Sweep::preset("robustness").unwrap().plan().unwrap();
+        assert_eq!(planned.len(), 2);
+        for (a, b) in planned.iter().zip(&full) {
+            assert_eq!(a.name, b.name);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let options = SweepOptions {
+            out: dir.path().join("robustness"),
+            jobs: 1,
+        };
+        let summary = run_sweep(&sweep, &options, &|_, _, _| {}).unwrap();
+        assert_eq!(summary.rows.len(), 2);
+        for row in &summary.rows {
+            assert_eq!(row.status, RunStatus::Ran, "{}: {:?}", row.name, row.error);
+            assert!(row.evaluation.is_some(), "{}", row.name);
+            assert!(row.score().is_some_and(|s| (0.0..=1.0).contains(&s)));
+        }
+        let table = summary.table();
+        assert!(table.contains("slide_fraction"), "{table}");
+        assert!(options.out.join("summary.csv").exists());
     }
 
     #[test]

@@ -223,10 +223,7 @@ pub type NamedFigure = (String, Result<Figure, Error>);
 /// `route` (when the cameras are known) and `truth_cloud` (middle frame, when the truth has
 /// 3D). Each comes with its own result, so one that cannot be drawn does not stop the others.
 pub fn sim_figures(obs: &Observations, truth: &GroundTruth) -> Vec<NamedFigure> {
-    let mut out = vec![(
-        "trajectory_mask".to_string(),
-        mask_figure(obs, Some(truth)),
-    )];
+    let mut out = vec![("trajectory_mask".to_string(), mask_figure(obs, Some(truth)))];
     if obs.cameras.is_some() {
         out.push(("route".into(), route_figure(obs)));
     }

@@ -199,7 +199,11 @@ fn the_run_figure_sets_have_their_names() {
         ["trajectory_mask", "route", "truth_cloud"]
     );
     assert_eq!(
-        names(asfm_plot::model_figures(&out.observations, &out.truth, &model)),
+        names(asfm_plot::model_figures(
+            &out.observations,
+            &out.truth,
+            &model
+        )),
         [
             "fig5a_truth_vs_recovered",
             "fig5b_parts",
@@ -233,8 +237,7 @@ fn a_model_without_joints_or_points_gives_per_figure_errors_not_one() {
     assert!(failed.contains(&"fig5a_truth_vs_recovered"), "{failed:?}");
     assert!(failed.contains(&"joint_angles"), "{failed:?}");
     assert!(
-        figs.iter()
-            .any(|(n, f)| n == "fig5b_parts" && f.is_ok()),
+        figs.iter().any(|(n, f)| n == "fig5b_parts" && f.is_ok()),
         "{failed:?}"
     );
 }
