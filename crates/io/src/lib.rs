@@ -11,7 +11,7 @@
 //! | bytes | field |
 //! |-------|-------|
 //! | 4     | magic `ASFM` |
-//! | 2     | format version ([`FORMAT_VERSION`]) |
+//! | 2     | format version ([`FORMAT_VERSION`], 3) |
 //! | 2     | artifact kind code ([`asfm_types::ArtifactKind::code`]) |
 //! | 4     | header length in bytes, including this prefix and the header checksum |
 //! | 2 + n | producing stage name (u16 length, UTF-8) |
@@ -61,6 +61,9 @@ pub use container::{
     Digest, Error, FORMAT_VERSION, Header, MAGIC, Provenance, atomic_write, decode, digest_hex,
     encode, parse_header, read_artifact, read_header, write_artifact,
 };
-pub use import::{DenseMatrix, ImportError, MatImport, import_csv, import_mat, read_matrix};
+pub use import::{
+    CsvImport, DenseMatrix, ImportError, MatImport, import_csv, import_csv_noted, import_mat,
+    read_matrix,
+};
 pub use inspect::{InspectReport, inspect};
 pub use mat::{MatError, MatFile, MatVariable, read_mat};

@@ -571,6 +571,17 @@ pub fn run_detailed(
     }
     if let Some(t) = truth {
         ev.set("segmentation.parts_truth", count(t.parts.len()));
+        // A slid track is scored as the part of the majority of its sightings.
+        let scored;
+        let t = if t.slides.is_empty() {
+            t
+        } else {
+            scored = GroundTruth {
+                point_part: t.scored_parts(&obs.tracks),
+                ..t.clone()
+            };
+            &scored
+        };
         if let Some(raw) = input.segmentation.or(seg_used) {
             ev.set("segmentation.purity", segmentation::purity(raw, t));
         }

@@ -303,6 +303,9 @@ fn labels_truth(point_part: &[usize]) -> GroundTruth {
         outliers: vec![],
         noise_px: None,
         w_from_cam: None,
+        slides: vec![],
+        drifting: vec![],
+        redetected: vec![],
     }
 }
 

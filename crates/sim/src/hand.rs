@@ -247,6 +247,9 @@ impl HandTruth {
             outliers: Vec::new(),
             noise_px: None,
             w_from_cam: None,
+            slides: vec![],
+            drifting: vec![],
+            redetected: vec![],
         }
     }
 }

@@ -64,7 +64,7 @@ pub use screen::{
     NoiseEstimate, NoiseMethod, PxLevel, RejectReason, RejectedSighting, TrackScreen,
 };
 pub use segmentation::Segmentation;
-pub use truth::{ComponentTruth, GroundTruth, JointTruth, PartTruth};
+pub use truth::{ComponentTruth, GroundTruth, JointTruth, PartTruth, Slide};
 
 /// Geometry aliases used throughout asfm (f64 everywhere).
 pub mod geom {
