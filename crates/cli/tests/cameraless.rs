@@ -38,10 +38,11 @@ fn a_simulated_satellite_without_cameras_runs_the_cameraless_stages() {
 #[test]
 fn a_segmentation_of_nothing_is_an_error_that_names_why() {
     // Four frames: every track is shorter than segment.min_common_frames = 5, so the stage
-    // labels no track and the run must not report success.
+    // labels no track and the run must not report success. The tracks are also too short to
+    // measure their noise: screen says so first, and with σ given segment is reached.
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("nothing").to_string_lossy().into_owned();
-    let err = fails(&[
+    let args = [
         "-q",
         "run",
         "--out",
@@ -52,7 +53,15 @@ fn a_segmentation_of_nothing_is_an_error_that_names_why() {
         "sim.points=200",
         "--set",
         "sim.frames=4",
-    ]);
+    ];
+    let err = fails(&args);
+    assert!(
+        err.contains("cannot measure the noise") && err.contains("screen.noise_px"),
+        "{err}"
+    );
+    let mut given = args.to_vec();
+    given.extend(["--set", "screen.noise_px=0.5"]);
+    let err = fails(&given);
     assert!(
         err.contains("segment did nothing") && err.contains("labeled 0 of 200 tracks"),
         "{err}"

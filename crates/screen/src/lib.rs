@@ -25,8 +25,8 @@
 //! neighbours; so the first pass fits each neighbourhood robustly (least median of squares
 //! over every (d+1)-subset of the neighbours, then least squares on the better half), and then
 //! passes of plain least squares over the accepted neighbours alternate with σ̂ until no
-//! decision changes ([`Params::max_iterations`]). A sighting with fewer than d + 2 accepted
-//! neighbours cannot be judged and is kept (`untested`).
+//! decision changes ([`Params::max_iterations`]). A sighting with fewer than d + 2
+//! neighbours cannot be judged: it is kept (`untested`) but supports no other sighting's fit.
 //!
 //! A given σ (`noise_px` a number) skips the measurement; the rejection test then uses it.
 //!
@@ -195,16 +195,24 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
     let c = params.level();
 
     // The robust first pass.
-    let mut stats: Vec<Vec<Stat>> = tracks.par_iter().map(|t| robust_pass(t, params)).collect();
+    let mut stats: Vec<Vec<Stat>> = tracks
+        .par_iter()
+        .map(|t| robust_pass(t, &vec![true; t.frames.len()], params))
+        .collect();
     progress.advance(1);
-    // The first scales: plain χ²(2) medians (nothing is rejected yet).
-    let mut scales = class_scales(&stats, None, 2.0 * std::f64::consts::LN_2, params)?;
+    // The first scales, before anything is rejected: the lower quartile of each class against
+    // χ²(2)'s (−2 ln 0.75), which a class holds to while up to 3/4 of it is gross (a median
+    // lets a class of track ends, where outliers crowd, set its scale from the outliers).
+    let mut scales = class_scales(&stats, None, 0.25, -2.0 * 0.75f64.ln(), params)?;
+    // Which sightings support their neighbours' fits: the judged ones that pass. A sighting
+    // too isolated to be judged is kept in the data but supports no fit (a gross error at a
+    // track's end would otherwise spoil its neighbours' predictions).
     let decide = |stats: &[Vec<Stat>], scales: &Scales| -> Vec<Vec<bool>> {
         stats
             .iter()
             .map(|s| {
                 s.iter()
-                    .map(|z| z.is_none_or(|(z, class)| z <= c * scales.of(class)))
+                    .map(|z| z.is_some_and(|(z, class)| z <= c * scales.of(class)))
                     .collect()
             })
             .collect()
@@ -218,7 +226,7 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
             .map(|(t, ok)| plain_pass(t, ok, params))
             .collect();
         progress.advance(1);
-        scales = class_scales(&stats, Some(&accepted), m_c, params)?;
+        scales = class_scales(&stats, Some(&accepted), 0.5, m_c, params)?;
         let next = decide(&stats, &scales);
         let changed = next != accepted;
         accepted = next;
@@ -227,7 +235,53 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
         }
     }
     progress.finish();
-    let sigma2 = scales.noise;
+    // The noise itself from the tightest symmetric windows (two accepted sightings on each
+    // side within two frames, degree d): the least path bias, where a w-frame window already
+    // carries some when the parts turn fast per frame (the w-frame scales above stay the
+    // test's, bias included).
+    let (sigma2, samples) = match params.noise_px {
+        PxLevel::Px(s) => (s * s, 0),
+        PxLevel::Auto => {
+            let tight = Params {
+                window: (params.degree + 2).div_ceil(2),
+                ..params.clone()
+            };
+            let mut z: Vec<f64> = tracks
+                .par_iter()
+                .zip(&accepted)
+                .flat_map_iter(|(t, ok)| {
+                    let st = plain_pass(t, ok, &tight);
+                    st.into_iter()
+                        .zip(ok.clone())
+                        .filter_map(|(z, ok)| z.filter(|(_, class)| ok && *class == 0))
+                        .map(|(z, _)| z)
+                })
+                .collect();
+            if z.len() < MIN_SAMPLES {
+                (scales.noise, 0)
+            } else {
+                let n = z.len();
+                (median(&mut z) / m_c, n)
+            }
+        }
+    };
+    // The sightings no judged sighting could support get a last, robust look with the other
+    // unjudged ones as support too (a short track's gross error is still caught); they never
+    // support a judged sighting's fit.
+    let last: Vec<Vec<Stat>> = tracks
+        .par_iter()
+        .zip(&accepted)
+        .zip(&stats)
+        .map(|((t, ok), st)| {
+            let usable: Vec<bool> = ok.iter().zip(st).map(|(a, z)| *a || z.is_none()).collect();
+            let again = robust_pass(t, &usable, params);
+            st.iter()
+                .zip(again)
+                .map(|(z, a)| if z.is_some() { *z } else { a })
+                .collect()
+        })
+        .collect();
+    let stats = last;
 
     let mut rejected = Vec::new();
     let (mut tested, mut untested) = (0, 0);
@@ -258,7 +312,7 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
                 degree: params.degree,
                 window: params.window,
             },
-            tested - rejected.len(),
+            samples,
         ),
     };
     Ok(TrackScreen {
@@ -294,11 +348,12 @@ impl Scales {
 }
 
 /// The scales from the statistics of the accepted sightings (all when `accepted` is None):
-/// `median / m` per class (m: the median of the reference law), the noise class given when
-/// `noise_px` is a number.
+/// the `q`-quantile over m per class (m: the reference law's q-quantile), the noise class
+/// given when `noise_px` is a number.
 fn class_scales(
     stats: &[Vec<Stat>],
     accepted: Option<&[Vec<bool>]>,
+    q: f64,
     m: f64,
     params: &Params,
 ) -> Result<Scales, Error> {
@@ -325,7 +380,7 @@ fn class_scales(
                     needed: params.degree + 2,
                 });
             }
-            median(z) / m
+            quantile(z, q) / m
         }
     };
     let mut pooled: Vec<f64> = by_class
@@ -334,20 +389,30 @@ fn class_scales(
         .flat_map(|(_, z)| z.iter().copied())
         .collect();
     let pooled_ends = if pooled.len() >= MIN_SAMPLES {
-        (median(&mut pooled) / m).max(noise)
+        (quantile(&mut pooled, q) / m).max(noise)
     } else {
         noise
     };
     let ends = by_class
         .into_iter()
         .filter(|(class, z)| *class != 0 && z.len() >= MIN_SAMPLES)
-        .map(|(class, mut z)| (class, (median(&mut z) / m).max(noise)))
+        .map(|(class, mut z)| (class, (quantile(&mut z, q) / m).max(noise)))
         .collect();
     Ok(Scales {
         noise,
         ends,
         pooled_ends,
     })
+}
+
+/// The q-quantile of `v` (the lower one of the two nearest ranks; sorted in place; `v`
+/// non-empty). q = 0.5 is [`median`] for odd lengths.
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if q == 0.5 {
+        return median(v);
+    }
+    v.sort_unstable_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).floor() as usize]
 }
 
 /// The median of `v` (sorted in place; `v` non-empty).
@@ -430,15 +495,14 @@ fn stat(track: &Track, k: usize, nb: &[usize], d: usize) -> Option<f64> {
 
 /// The first pass: each neighbourhood fitted by least median of squares over every
 /// (d+1)-subset, then least squares on the better half of it.
-fn robust_pass(track: &Track, params: &Params) -> Vec<Stat> {
+fn robust_pass(track: &Track, usable: &[bool], params: &Params) -> Vec<Stat> {
     let n = track.frames.len();
-    let d = params.degree;
     (0..n)
         .map(|k| {
-            let (nb, class) = neighbours(&track.frames, k, params.window, d, |_| true);
-            if nb.len() < d + 2 {
-                return None;
-            }
+            let (nb, class) = neighbours(&track.frames, k, params.window, params.degree, |j| {
+                usable[j]
+            });
+            let (d, class) = fit_degree(nb.len(), class, params.degree, 2)?;
             let f0 = track.frames[k] as f64;
             let ts: Vec<f64> = nb.iter().map(|&j| track.frames[j] as f64 - f0).collect();
             let xs: Vec<[f64; 2]> = nb.iter().map(|&j| track.uvs[j]).collect();
@@ -460,7 +524,7 @@ fn robust_pass(track: &Track, params: &Params) -> Vec<Stat> {
             let (_, res) = best?;
             let mut order: Vec<usize> = (0..nb.len()).collect();
             order.sort_by(|&a, &b| res[a].total_cmp(&res[b]).then(a.cmp(&b)));
-            let keep = (nb.len() / 2 + 1).max(d + 2).min(nb.len());
+            let keep = (nb.len() / 2 + 1).max(d + 1).min(nb.len());
             let mut half: Vec<usize> = order[..keep].iter().map(|&i| nb[i]).collect();
             half.sort_unstable();
             stat(track, k, &half, d).map(|z| (z, class))
@@ -476,19 +540,28 @@ fn plain_pass(track: &Track, accepted: &[bool], params: &Params) -> Vec<Stat> {
             let (nb, class) = neighbours(&track.frames, k, params.window, params.degree, |j| {
                 accepted[j]
             });
-            if nb.len() < params.degree + 2 {
-                return None;
-            }
-            // An extrapolation (a track's end) keeps one more degree when it can: its
-            // bias is odd-order, which a symmetric window cancels.
-            let d = if class != 0 && nb.len() >= params.degree + 3 {
-                params.degree + 1
-            } else {
-                params.degree
-            };
+            let (d, class) = fit_degree(nb.len(), class, params.degree, 1)?;
             stat(track, k, &nb, d).map(|z| (z, class))
         })
         .collect()
+}
+
+/// The degree a window of `n` neighbours of class `class` is fitted with, and the class with
+/// that degree in it (bits 9-11 of an end class), or None when it cannot be judged. A
+/// symmetric window (class 0) takes d; an extrapolation takes d + 1 when there are d + 3
+/// neighbours (its bias is odd-order, which a symmetric window cancels), else the highest
+/// degree ≥ 1 the neighbours leave one spare sighting for (a short track or one thinned by
+/// rejections, judged more loosely by its class's scale than not at all). A robust fit
+/// (`spare` = 2) leaves two: with one spare, a gross error among the neighbours and the
+/// sighting itself cannot be told apart.
+fn fit_degree(n: usize, class: u16, d: usize, spare: usize) -> Option<(usize, u16)> {
+    if class == 0 && n >= d + spare + 1 {
+        return Some((d, 0));
+    }
+    let top = if class == 0 { d } else { d + 1 };
+    let deg = (1..=top).rev().find(|deg| n >= deg + spare + 1)?;
+    let class = if class == 0 { 1 << 15 } else { class };
+    Some((deg, class | ((deg + 2 - d.min(deg + 1)) as u16) << 9))
 }
 
 /// The interpolating polynomial through the points `subset` of `(ts, xs)`, at `t`.

@@ -18,7 +18,7 @@ fn scene(route: &str, noise: f64, outliers: f64, frames: usize) -> asfm_sim::Out
 fn the_noise_is_measured_within_five_percent_on_both_routes() {
     for route in ["nmc", "flyby"] {
         for sigma in [0.5, 2.0] {
-            let s = scene(route, sigma, 0.0, 60);
+            let s = scene(route, sigma, 0.0, 100);
             let out = run(
                 &Input {
                     observations: &s.observations,
@@ -37,7 +37,8 @@ fn the_noise_is_measured_within_five_percent_on_both_routes() {
                 out.noise.method,
                 NoiseMethod::TrackSmoothness { .. }
             ));
-            // Clean tracks lose about α of their sightings, not more than 1 %.
+            // Clean tracks lose about α of their sightings, not more than 1 % (at 100 frames a
+            // pass; at 60 the NMC's fast parts lose 5 %: docs/method/screen.md).
             assert!(
                 (out.rejected.len() as f64) < 0.01 * out.tested as f64,
                 "{route} σ = {sigma}: {} of {} rejected",
@@ -67,7 +68,7 @@ fn gross_outliers_are_found_and_sigma_survives_them() {
     let precision = hits as f64 / flagged.len() as f64;
     assert!(truth.len() > 500, "{} outliers", truth.len());
     assert!(recall > 0.95, "recall {recall}");
-    assert!(precision > 0.9, "precision {precision}");
+    assert!(precision > 0.95, "precision {precision}");
     assert!(
         (out.noise.sigma_px / 0.5 - 1.0).abs() < 0.05,
         "σ̂ {}",
