@@ -275,13 +275,39 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
         .map(|((t, ok), st)| {
             let usable: Vec<bool> = ok.iter().zip(st).map(|(a, z)| *a || z.is_none()).collect();
             let again = robust_pass(t, &usable, params);
+            // What even that cannot judge is interpolated from its few neighbours with no
+            // spare (a track of three or four sightings): a gross error then fails its own
+            // test and its neighbours', and the whole inconsistent group goes; a lost good
+            // sighting of so short a track costs little, a kept gross error costs its track.
+            let bare = spare_free_pass(t, &usable, params);
             st.iter()
                 .zip(again)
-                .map(|(z, a)| if z.is_some() { *z } else { a })
+                .zip(bare)
+                .map(|((z, a), b)| z.or(a).or(b))
                 .collect()
         })
         .collect();
-    let stats = last;
+    // The classes the last look made get their own scales (over the sightings it judged
+    // and the accepted ones: at most the outliers' share of them is gross).
+    let judged_last: Vec<Vec<bool>> = accepted
+        .iter()
+        .zip(&stats)
+        .map(|(ok, st)| ok.iter().zip(st).map(|(a, z)| *a || z.is_none()).collect())
+        .collect();
+    let mut stats = last;
+    let last_scales = class_scales(&stats, Some(&judged_last), 0.5, m_c, params)?;
+    for (class, scale) in last_scales.ends {
+        scales.ends.entry(class).or_insert(scale);
+    }
+    for st in &mut stats {
+        for z in st.iter_mut() {
+            if let Some((v, class)) = z
+                && !v.is_finite()
+            {
+                *z = Some((f64::MAX, *class));
+            }
+        }
+    }
 
     let mut rejected = Vec::new();
     let (mut tested, mut untested) = (0, 0);
@@ -528,6 +554,26 @@ fn robust_pass(track: &Track, usable: &[bool], params: &Params) -> Vec<Stat> {
             let mut half: Vec<usize> = order[..keep].iter().map(|&i| nb[i]).collect();
             half.sort_unstable();
             stat(track, k, &half, d).map(|z| (z, class))
+        })
+        .collect()
+}
+
+/// The last resort of a sighting no spare-keeping fit can judge: the interpolating
+/// polynomial through its usable neighbours (degree n − 1 ≤ d, at least one neighbour:
+/// degree 0 holds the neighbour's pixel), class bit 14.
+fn spare_free_pass(track: &Track, usable: &[bool], params: &Params) -> Vec<Stat> {
+    let n = track.frames.len();
+    (0..n)
+        .map(|k| {
+            let (nb, class) = neighbours(&track.frames, k, params.window, params.degree, |j| {
+                usable[j]
+            });
+            if nb.is_empty() {
+                return None;
+            }
+            let deg = (nb.len() - 1).min(params.degree);
+            let class = (1 << 14) | (class & 0x1ff) | ((deg as u16) << 9);
+            stat(track, k, &nb, deg).map(|z| (z, class))
         })
         .collect()
 }
