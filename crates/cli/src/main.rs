@@ -43,7 +43,7 @@ enum Command {
         #[arg(long)]
         json: bool,
         /// Fail unless the file holds this kind (observations, truth, rayspace, segmentation,
-        /// rigid, merged, chain, model, evaluation, factor).
+        /// rigid, merged, chain, model, evaluation, factor, screen).
         #[arg(long)]
         kind: Option<String>,
     },

@@ -16,6 +16,9 @@ pub fn stages(report: &RunReport) -> String {
     for (s, why) in &report.skipped {
         out.push_str(&format!("{:<11} {:<10} {}\n", s.as_str(), "skipped", why));
     }
+    for n in &report.notes {
+        out.push_str(&format!("{n}\n"));
+    }
     for w in &report.warnings {
         out.push_str(&format!("warning: {w}\n"));
     }

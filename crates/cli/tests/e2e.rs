@@ -76,3 +76,47 @@ fn reduced_nominal_satellite_is_recovered_within_tolerances() {
     assert_eq!(e["segmentation"]["parts_found"].as_u64(), Some(6), "{e:#}");
     assert_eq!(e["chain"]["joints_truth"], 5, "{e:#}");
 }
+
+/// The reduced scene with a tracker's gross errors and twice the noise, defaults only: the
+/// screen measures σ and removes the outliers, and the model survives them. Measured (release,
+/// session 8): σ̂ 1.014 px for 1, outlier recall 0.996 (precision 0.59: at 50 frames a pass
+/// the arm's fast tracks lose good sightings too), misclassification 0.069, 6 / 6 parts, tree
+/// correct, Eâ 0.32°, Eφrange 0.35°. Without the screen (before stage version 1), 5 % outliers
+/// on the full scene gave 56 % misclassified and 15 parts.
+#[test]
+fn reduced_satellite_with_gross_outliers_and_unknown_noise() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let out = dir.path().join("run");
+    let status = Command::new(env!("CARGO_BIN_EXE_asfm"))
+        .args(["run", "-q", "--no-report", "--out"])
+        .arg(&out)
+        .args([
+            "--set",
+            "sim.points=800",
+            "--set",
+            "sim.frames=50",
+            "--set",
+            "segment.k=12",
+            "--set",
+            "sim.noise_px=1",
+            "--set",
+            "sim.outlier_fraction=0.1",
+        ])
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("the asfm binary runs");
+    assert!(
+        status.status.success(),
+        "asfm run failed:\n{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let e = common::valid_evaluation(&out.join("evaluation.json"));
+    let f = |table: &str, key: &str| e[table][key].as_f64().unwrap_or(f64::NAN);
+    assert!((f("screen", "noise_ratio") - 1.0).abs() < 0.05, "{e:#}");
+    assert!(f("screen", "outlier_recall") >= 0.95, "{e:#}");
+    assert!(f("segmentation", "misclassification") <= 0.1, "{e:#}");
+    assert_eq!(e["segmentation"]["parts_found"], 6, "{e:#}");
+    assert_eq!(e["chain"]["tree_correct"], true, "{e:#}");
+    assert!(f("joints", "axis_error_deg") <= 2.0, "{e:#}");
+    assert!(f("joints", "angle_range_error_deg") <= 2.0, "{e:#}");
+}

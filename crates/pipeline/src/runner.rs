@@ -55,6 +55,9 @@ pub struct RunReport {
     /// What a stage could not do well enough to trust (e.g. a segmentation that labels fewer
     /// than half of the tracks), one line each, shown under the stage table.
     pub warnings: Vec<String>,
+    /// What a stage measured that every later one uses (the screen's noise σ and its
+    /// rejections), one line each, shown under the stage table.
+    pub notes: Vec<String>,
 }
 
 /// Receives stage-level events; the CLI shows them as progress bars.
@@ -234,6 +237,7 @@ pub fn run(
         evaluation: None,
         sim_summary: None,
         warnings: vec![],
+        notes: vec![],
     };
 
     // Stage 0: the observations.
@@ -347,6 +351,11 @@ pub fn run(
         if stage == StageName::Evaluate {
             report.evaluation = Some(store.get::<Evaluation>("evaluation")?.clone());
         }
+        if stage == StageName::Screen && store.has("screen") {
+            report
+                .notes
+                .push(screen_note(store.get::<asfm_types::TrackScreen>("screen")?));
+        }
         if stage == StageName::Segment && store.has("segmentation") {
             let tracks = store.get::<Observations>("observations")?.points();
             let seg = store.get::<asfm_types::Segmentation>("segmentation")?;
@@ -382,6 +391,24 @@ fn stage_warnings(manifest: &Manifest, stage: StageName) -> Vec<String> {
         .get(stage.as_str())
         .map(|r| r.warnings.clone())
         .unwrap_or_default()
+}
+
+/// The run table's line for the screen: σ and how it was obtained, and the rejections.
+pub fn screen_note(sc: &asfm_types::TrackScreen) -> String {
+    let how = match sc.noise.method {
+        asfm_types::NoiseMethod::Given => "given".to_string(),
+        asfm_types::NoiseMethod::Oracle => "from the truth".to_string(),
+        asfm_types::NoiseMethod::TrackSmoothness { .. } => {
+            format!("measured on {} sightings", sc.noise.samples)
+        }
+    };
+    format!(
+        "screen: noise σ = {:.3} px ({how}); {} of {} judged sightings rejected as off their track (α = {})",
+        sc.noise.sigma_px,
+        sc.rejected.len(),
+        sc.tested,
+        sc.alpha
+    )
 }
 
 /// The warning for a segmentation that labels fewer than half of the `tracks` (`None` when it

@@ -601,11 +601,11 @@ fn plain_pass(track: &Track, accepted: &[bool], params: &Params) -> Vec<Stat> {
 /// (`spare` = 2) leaves two: with one spare, a gross error among the neighbours and the
 /// sighting itself cannot be told apart.
 fn fit_degree(n: usize, class: u16, d: usize, spare: usize) -> Option<(usize, u16)> {
-    if class == 0 && n >= d + spare + 1 {
+    if class == 0 && n > d + spare {
         return Some((d, 0));
     }
     let top = if class == 0 { d } else { d + 1 };
-    let deg = (1..=top).rev().find(|deg| n >= deg + spare + 1)?;
+    let deg = (1..=top).rev().find(|deg| n > deg + spare)?;
     let class = if class == 0 { 1 << 15 } else { class };
     Some((deg, class | ((deg + 2 - d.min(deg + 1)) as u16) << 9))
 }
