@@ -396,17 +396,19 @@ fn class_scales(
     let noise = match params.noise_px {
         PxLevel::Px(s) => s * s,
         PxLevel::Auto => {
-            let z = by_class
-                .get_mut(&0)
-                .map(|v| v.as_mut_slice())
-                .unwrap_or(&mut []);
+            // The symmetric windows, or every judged sighting when the tracks are too short
+            // for enough of those (an upper bound of σ̂; the tight windows refine it).
+            let mut z: Vec<f64> = by_class.get(&0).cloned().unwrap_or_default();
+            if z.len() < MIN_SAMPLES {
+                z = by_class.values().flatten().copied().collect();
+            }
             if z.len() < MIN_SAMPLES {
                 return Err(Error::TooFewSightings {
                     tested: z.len(),
                     needed: params.degree + 2,
                 });
             }
-            quantile(z, q) / m
+            quantile(&mut z, q) / m
         }
     };
     let mut pooled: Vec<f64> = by_class
