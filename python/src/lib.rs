@@ -936,9 +936,18 @@ fn stage_rayspace(
     let p: asfm_rayspace::Params = params(py, "rayspace", kwargs, &["progress"])?;
     let progress = progress_of(kwargs)?;
     let obs = observations.get().value();
-    py.detach(|| asfm_rayspace::run(&asfm_rayspace::Input { observations: &obs, noise_px: None }, &p, &progress))
-        .map(RaySpace::new)
-        .map_err(stage_err)
+    py.detach(|| {
+        asfm_rayspace::run(
+            &asfm_rayspace::Input {
+                observations: &obs,
+                noise_px: None,
+            },
+            &p,
+            &progress,
+        )
+    })
+    .map(RaySpace::new)
+    .map_err(stage_err)
 }
 
 /// segment alone: `segment(observations, rayspace=None, **params)` (without rayspace, as
