@@ -8,33 +8,16 @@
 //! E3D 0.0022, Eâ 0.085°, EJ 0.0021, Eφrange 0.13°, Pgc 0.997. The tolerances are the issue's
 //! thresholds for the full scene (misclassification was held to 8 % until rayspace v3 cleaned
 //! the main body; it is now the 5 %).
-use std::process::Command;
-
 mod common;
 
 #[test]
 fn reduced_nominal_satellite_is_recovered_within_tolerances() {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let out = dir.path().join("run");
-    let status = Command::new(env!("CARGO_BIN_EXE_asfm"))
-        .args(["run", "-q", "--out"])
-        .arg(&out)
-        .args([
-            "--set",
-            "sim.points=800",
-            "--set",
-            "sim.frames=50",
-            "--set",
-            "segment.k=12",
-        ])
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the asfm binary runs");
-    assert!(
-        status.status.success(),
-        "asfm run failed:\n{}",
-        String::from_utf8_lossy(&status.stderr)
-    );
+    let out_arg = out.to_string_lossy();
+    let mut args = vec!["run", "-q", "--out", &out_arg];
+    args.extend(common::REDUCED_SCENE);
+    common::ok(&args);
     let e = common::valid_evaluation(&out.join("evaluation.json"));
     let metric = |table: &str, key: &str| -> f64 {
         e[table][key]
@@ -87,29 +70,16 @@ fn reduced_nominal_satellite_is_recovered_within_tolerances() {
 fn reduced_satellite_with_gross_outliers_and_unknown_noise() {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let out = dir.path().join("run");
-    let status = Command::new(env!("CARGO_BIN_EXE_asfm"))
-        .args(["run", "-q", "--no-report", "--out"])
-        .arg(&out)
-        .args([
-            "--set",
-            "sim.points=800",
-            "--set",
-            "sim.frames=50",
-            "--set",
-            "segment.k=12",
-            "--set",
-            "sim.noise_px=1",
-            "--set",
-            "sim.outlier_fraction=0.1",
-        ])
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the asfm binary runs");
-    assert!(
-        status.status.success(),
-        "asfm run failed:\n{}",
-        String::from_utf8_lossy(&status.stderr)
-    );
+    let out_arg = out.to_string_lossy();
+    let mut args = vec!["run", "-q", "--no-report", "--out", &out_arg];
+    args.extend(common::REDUCED_SCENE);
+    args.extend([
+        "--set",
+        "sim.noise_px=1",
+        "--set",
+        "sim.outlier_fraction=0.1",
+    ]);
+    common::ok(&args);
     let e = common::valid_evaluation(&out.join("evaluation.json"));
     let f = |table: &str, key: &str| e[table][key].as_f64().unwrap_or(f64::NAN);
     assert!((f("screen", "noise_ratio") - 1.0).abs() < 0.05, "{e:#}");

@@ -14,15 +14,6 @@ use asfm_types::{ArticulatedModel, JointKind};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const SCENE: [&str; 6] = [
-    "--set",
-    "sim.points=800",
-    "--set",
-    "sim.frames=50",
-    "--set",
-    "segment.k=12",
-];
-
 fn tools_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/report-check")
 }
@@ -77,7 +68,7 @@ fn run_writes_a_self_contained_report_and_exports_an_animated_gltf() {
     let run = dir.path().join("run");
     let run_s = run.to_str().unwrap();
     let mut args = vec!["-q", "run", "--out", run_s];
-    args.extend(SCENE);
+    args.extend(common::REDUCED_SCENE);
     ok(&args);
     common::valid_evaluation(&run.join("evaluation.json"));
 

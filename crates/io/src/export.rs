@@ -211,7 +211,7 @@ pub struct Urdf {
 /// joint origin is then the parent link → child link transform at joint value 0, computed from
 /// the model's poses at the first frame where the joint is observed.
 pub fn urdf(model: &ArticulatedModel, name: &str) -> Result<Urdf, String> {
-    use asfm_types::geom::{P3, V3};
+    use asfm_types::geom::V3;
     if model.w_from_part.is_empty() {
         return Err("the model has no frames".into());
     }
@@ -222,11 +222,7 @@ pub fn urdf(model: &ArticulatedModel, name: &str) -> Result<Urdf, String> {
     );
     let mut meshes = vec![];
     for (pi, part) in model.parts.iter().enumerate() {
-        let pts: Vec<P3> = part
-            .shape_in_part
-            .iter()
-            .map(|p| link_from_part[pi] * p)
-            .collect();
+        let pts = crate::glb::shape_in_link(part, &link_from_part[pi]);
         let [r, g, b] = part_colour(pi);
         let _ = writeln!(out, "  <link name=\"part_{pi}\">");
         if let Some(obj) = hull_obj(&pts) {

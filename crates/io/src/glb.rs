@@ -59,6 +59,15 @@ impl Default for GlbOptions {
     }
 }
 
+/// A part's shape points in its link frame (`link_from_part`, see [`link_from_part`]); the
+/// URDF and glTF exports share it.
+pub(crate) fn shape_in_link(part: &asfm_types::ModelPart, link_from_part: &Iso3) -> Vec<P3> {
+    part.shape_in_part
+        .iter()
+        .map(|p| link_from_part * p)
+        .collect()
+}
+
 /// The part frame moved to the joint location of a revolute joint to its parent (identity
 /// otherwise): `link_from_part` per part. The URDF and glTF exports share it.
 pub(crate) fn link_from_part(model: &ArticulatedModel) -> Vec<Iso3> {
@@ -299,11 +308,7 @@ pub fn glb(model: &ArticulatedModel, options: &GlbOptions) -> Result<Vec<u8>, St
     // Meshes.
     let mut meshes = Vec::with_capacity(n);
     for (pi, part) in model.parts.iter().enumerate() {
-        let pts: Vec<P3> = part
-            .shape_in_part
-            .iter()
-            .map(|p| link_from_part[pi] * p)
-            .collect();
+        let pts = shape_in_link(part, &link_from_part[pi]);
         if pts.is_empty() {
             meshes.push(None);
             continue;
@@ -616,6 +621,18 @@ pub fn revolute_angles(bytes: &[u8]) -> Result<Vec<(usize, Vec<f64>)>, String> {
         let rest = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
             rest[3], rest[0], rest[1], rest[2],
         ));
+        // The joint angle of a node rotation (glTF's x, y, z, w): twice the atan2 of the
+        // rotation from the rest pose, about the axis.
+        let angle_of = |q: [f32; 4]| {
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q[3] as f64,
+                q[0] as f64,
+                q[1] as f64,
+                q[2] as f64,
+            ));
+            let r = rest.inverse() * q;
+            2.0 * r.imag().dot(&axis).atan2(r.w)
+        };
         let mut angles = None;
         for anim in doc.animations() {
             for ch in anim.channels() {
@@ -631,14 +648,7 @@ pub fn revolute_angles(bytes: &[u8]) -> Result<Vec<(usize, Vec<f64>)>, String> {
                     angles = Some(
                         r.into_f32()
                             .map(|q| {
-                                let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                                    q[3] as f64,
-                                    q[0] as f64,
-                                    q[1] as f64,
-                                    q[2] as f64,
-                                ));
-                                let r = rest.inverse() * q;
-                                let phi = 2.0 * r.imag().dot(&axis).atan2(r.w);
+                                let phi = angle_of(q);
                                 let tau = std::f64::consts::TAU;
                                 phi - tau * (phi / tau).round()
                             })
@@ -650,14 +660,7 @@ pub fn revolute_angles(bytes: &[u8]) -> Result<Vec<(usize, Vec<f64>)>, String> {
         let (_, rotation, _) = node.transform().decomposed();
         let angles = angles.unwrap_or_else(|| {
             // Not animated (a single frame): the node's own rotation.
-            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                rotation[3] as f64,
-                rotation[0] as f64,
-                rotation[1] as f64,
-                rotation[2] as f64,
-            ));
-            let r = rest.inverse() * q;
-            vec![2.0 * r.imag().dot(&axis).atan2(r.w)]
+            vec![angle_of(rotation)]
         });
         out.push((joint, angles));
     }

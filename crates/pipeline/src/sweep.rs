@@ -167,6 +167,21 @@ fn int_axis(key: &str, values: impl IntoIterator<Item = i64>) -> Axis {
     }
 }
 
+fn float_axis(key: &str, values: &[f64]) -> Axis {
+    Axis {
+        key: key.into(),
+        values: values.iter().copied().map(toml::Value::Float).collect(),
+    }
+}
+
+/// Both routes, NMC first.
+fn route_axis() -> Axis {
+    Axis {
+        key: "sim.route".into(),
+        values: vec!["nmc".into(), "flyby".into()],
+    }
+}
+
 /// θ from −90° to 90° in 15° steps (13 values).
 fn theta_axis() -> Axis {
     int_axis("sim.theta_deg", (-6..=6).map(|i| 15 * i))
@@ -197,13 +212,7 @@ impl Sweep {
                     .into(),
                 sets: vec![],
                 base: toml::Table::new(),
-                axes: vec![
-                    Axis {
-                        key: "sim.route".into(),
-                        values: vec!["nmc".into(), "flyby".into()],
-                    },
-                    theta_axis(),
-                ],
+                axes: vec![route_axis(), theta_axis()],
             },
             "nmc-completion" => Sweep {
                 name: "nmc-completion".into(),
@@ -234,22 +243,13 @@ impl Sweep {
                 sets: vec![],
                 base: toml::Table::new(),
                 axes: vec![
-                    Axis {
-                        key: "sim.route".into(),
-                        values: vec!["nmc".into(), "flyby".into()],
-                    },
+                    route_axis(),
                     Axis {
                         key: "sim.pose_error_kind".into(),
                         values: vec!["random".into(), "drift".into()],
                     },
-                    Axis {
-                        key: "sim.pose_noise_deg".into(),
-                        values: [0.0, 0.01, 0.05, 0.2].map(toml::Value::Float).to_vec(),
-                    },
-                    Axis {
-                        key: "sim.pose_noise_units".into(),
-                        values: [0.0, 0.01, 0.05].map(toml::Value::Float).to_vec(),
-                    },
+                    float_axis("sim.pose_noise_deg", &[0.0, 0.01, 0.05, 0.2]),
+                    float_axis("sim.pose_noise_units", &[0.0, 0.01, 0.05]),
                 ],
             },
             "robustness" => Sweep {
@@ -262,22 +262,10 @@ impl Sweep {
                 sets: vec![],
                 base: toml::Table::new(),
                 axes: vec![
-                    Axis {
-                        key: "sim.route".into(),
-                        values: vec!["nmc".into(), "flyby".into()],
-                    },
-                    Axis {
-                        key: "sim.noise_px".into(),
-                        values: [0.25, 0.5, 1.0, 2.0].map(toml::Value::Float).to_vec(),
-                    },
-                    Axis {
-                        key: "sim.outlier_fraction".into(),
-                        values: [0.0, 0.05, 0.1, 0.2].map(toml::Value::Float).to_vec(),
-                    },
-                    Axis {
-                        key: "sim.slide_fraction".into(),
-                        values: [0.0, 0.05].map(toml::Value::Float).to_vec(),
-                    },
+                    route_axis(),
+                    float_axis("sim.noise_px", &[0.25, 0.5, 1.0, 2.0]),
+                    float_axis("sim.outlier_fraction", &[0.0, 0.05, 0.1, 0.2]),
+                    float_axis("sim.slide_fraction", &[0.0, 0.05]),
                 ],
             },
             other => {

@@ -197,7 +197,10 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
     // The robust first pass.
     let mut stats: Vec<Vec<Stat>> = tracks
         .par_iter()
-        .map(|t| robust_pass(t, &vec![true; t.frames.len()], params))
+        .map(|t| {
+            let all = vec![true; t.frames.len()];
+            pass(t, |k| robust_stat(t, k, &all, params))
+        })
         .collect();
     progress.advance(1);
     // The first scales, before anything is rejected: the lower quartile of each class against
@@ -223,7 +226,7 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
         stats = tracks
             .par_iter()
             .zip(&accepted)
-            .map(|(t, ok)| plain_pass(t, ok, params))
+            .map(|(t, ok)| pass(t, |k| plain_stat(t, k, ok, params)))
             .collect();
         progress.advance(1);
         scales = class_scales(&stats, Some(&accepted), 0.5, m_c, params)?;
@@ -250,10 +253,10 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
                 .par_iter()
                 .zip(&accepted)
                 .flat_map_iter(|(t, ok)| {
-                    let st = plain_pass(t, ok, &tight);
-                    st.into_iter()
-                        .zip(ok.clone())
-                        .filter_map(|(z, ok)| z.filter(|(_, class)| ok && *class == 0))
+                    (0..t.frames.len())
+                        .filter(|&k| ok[k])
+                        .filter_map(|k| plain_stat(t, k, ok, &tight))
+                        .filter(|(_, class)| *class == 0)
                         .map(|(z, _)| z)
                 })
                 .collect();
@@ -268,34 +271,30 @@ pub fn run(input: &Input, params: &Params, progress: &dyn Progress) -> Result<Tr
     // The sightings no judged sighting could support get a last, robust look with the other
     // unjudged ones as support too (a short track's gross error is still caught); they never
     // support a judged sighting's fit.
-    let last: Vec<Vec<Stat>> = tracks
-        .par_iter()
-        .zip(&accepted)
-        .zip(&stats)
-        .map(|((t, ok), st)| {
-            let usable: Vec<bool> = ok.iter().zip(st).map(|(a, z)| *a || z.is_none()).collect();
-            let again = robust_pass(t, &usable, params);
-            // What even that cannot judge is interpolated from its few neighbours with no
-            // spare (a track of three or four sightings): a gross error then fails its own
-            // test and its neighbours', and the whole inconsistent group goes; a lost good
-            // sighting of so short a track costs little, a kept gross error costs its track.
-            let bare = spare_free_pass(t, &usable, params);
-            st.iter()
-                .zip(again)
-                .zip(bare)
-                .map(|((z, a), b)| z.or(a).or(b))
-                .collect()
-        })
-        .collect();
-    // The classes the last look made get their own scales (over the sightings it judged
-    // and the accepted ones: at most the outliers' share of them is gross).
-    let judged_last: Vec<Vec<bool>> = accepted
+    let usable: Vec<Vec<bool>> = accepted
         .iter()
         .zip(&stats)
         .map(|(ok, st)| ok.iter().zip(st).map(|(a, z)| *a || z.is_none()).collect())
         .collect();
-    let mut stats = last;
-    let last_scales = class_scales(&stats, Some(&judged_last), 0.5, m_c, params)?;
+    // What even that cannot judge is interpolated from its few neighbours with no spare (a
+    // track of three or four sightings): a gross error then fails its own test and its
+    // neighbours', and the whole inconsistent group goes; a lost good sighting of so short a
+    // track costs little, a kept gross error costs its track.
+    let mut stats: Vec<Vec<Stat>> = tracks
+        .par_iter()
+        .zip(&usable)
+        .zip(&stats)
+        .map(|((t, usable), st)| {
+            pass(t, |k| {
+                st[k]
+                    .or_else(|| robust_stat(t, k, usable, params))
+                    .or_else(|| spare_free_stat(t, k, usable, params))
+            })
+        })
+        .collect();
+    // The classes the last look made get their own scales (over the sightings it judged
+    // and the accepted ones: at most the outliers' share of them is gross).
+    let last_scales = class_scales(&stats, Some(&usable), 0.5, m_c, params)?;
     for (class, scale) in last_scales.ends {
         scales.ends.entry(class).or_insert(scale);
     }
@@ -521,77 +520,73 @@ fn stat(track: &Track, k: usize, nb: &[usize], d: usize) -> Option<f64> {
     Some((r[0] * r[0] + r[1] * r[1]) / v)
 }
 
-/// The first pass: each neighbourhood fitted by least median of squares over every
-/// (d+1)-subset, then least squares on the better half of it.
-fn robust_pass(track: &Track, usable: &[bool], params: &Params) -> Vec<Stat> {
-    let n = track.frames.len();
-    (0..n)
-        .map(|k| {
-            let (nb, class) = neighbours(&track.frames, k, params.window, params.degree, |j| {
-                usable[j]
-            });
-            let (d, class) = fit_degree(nb.len(), class, params.degree, 2)?;
-            let f0 = track.frames[k] as f64;
-            let ts: Vec<f64> = nb.iter().map(|&j| track.frames[j] as f64 - f0).collect();
-            let xs: Vec<[f64; 2]> = nb.iter().map(|&j| track.uvs[j]).collect();
-            let mut best: Option<(f64, Vec<f64>)> = None;
-            for_each_subset(nb.len(), d + 1, &mut |subset| {
-                let res: Vec<f64> = (0..nb.len())
-                    .map(|i| {
-                        let p = lagrange(subset, &ts, &xs, ts[i]);
-                        let r = [xs[i][0] - p[0], xs[i][1] - p[1]];
-                        r[0] * r[0] + r[1] * r[1]
-                    })
-                    .collect();
-                let mut sorted = res.clone();
-                let score = median(&mut sorted);
-                if score.is_finite() && best.as_ref().is_none_or(|(s, _)| score < *s) {
-                    best = Some((score, res));
-                }
-            });
-            let (_, res) = best?;
-            let mut order: Vec<usize> = (0..nb.len()).collect();
-            order.sort_by(|&a, &b| res[a].total_cmp(&res[b]).then(a.cmp(&b)));
-            let keep = (nb.len() / 2 + 1).max(d + 1).min(nb.len());
-            let mut half: Vec<usize> = order[..keep].iter().map(|&i| nb[i]).collect();
-            half.sort_unstable();
-            stat(track, k, &half, d).map(|z| (z, class))
-        })
-        .collect()
+/// One statistic per sighting of `track`, by `judge`.
+fn pass(track: &Track, judge: impl Fn(usize) -> Stat) -> Vec<Stat> {
+    (0..track.frames.len()).map(judge).collect()
+}
+
+/// Sighting k's neighbours among the `usable` ones (see [`neighbours`]).
+fn usable_neighbours(
+    track: &Track,
+    k: usize,
+    usable: &[bool],
+    params: &Params,
+) -> (Vec<usize>, u16) {
+    neighbours(&track.frames, k, params.window, params.degree, |j| {
+        usable[j]
+    })
+}
+
+/// The robust judgement (the first pass and the last look): the neighbourhood fitted by
+/// least median of squares over every (deg+1)-subset, then least squares on the better half.
+fn robust_stat(track: &Track, k: usize, usable: &[bool], params: &Params) -> Stat {
+    let (nb, class) = usable_neighbours(track, k, usable, params);
+    let (d, class) = fit_degree(nb.len(), class, params.degree, 2)?;
+    let f0 = track.frames[k] as f64;
+    let ts: Vec<f64> = nb.iter().map(|&j| track.frames[j] as f64 - f0).collect();
+    let xs: Vec<[f64; 2]> = nb.iter().map(|&j| track.uvs[j]).collect();
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for_each_subset(nb.len(), d + 1, &mut |subset| {
+        let res: Vec<f64> = (0..nb.len())
+            .map(|i| {
+                let p = lagrange(subset, &ts, &xs, ts[i]);
+                let r = [xs[i][0] - p[0], xs[i][1] - p[1]];
+                r[0] * r[0] + r[1] * r[1]
+            })
+            .collect();
+        let mut sorted = res.clone();
+        let score = median(&mut sorted);
+        if score.is_finite() && best.as_ref().is_none_or(|(s, _)| score < *s) {
+            best = Some((score, res));
+        }
+    });
+    let (_, res) = best?;
+    let mut order: Vec<usize> = (0..nb.len()).collect();
+    order.sort_by(|&a, &b| res[a].total_cmp(&res[b]).then(a.cmp(&b)));
+    let keep = (nb.len() / 2 + 1).max(d + 1).min(nb.len());
+    let mut half: Vec<usize> = order[..keep].iter().map(|&i| nb[i]).collect();
+    half.sort_unstable();
+    stat(track, k, &half, d).map(|z| (z, class))
 }
 
 /// The last resort of a sighting no spare-keeping fit can judge: the interpolating
 /// polynomial through its usable neighbours (degree n − 1 ≤ d, at least one neighbour:
 /// degree 0 holds the neighbour's pixel), class bit 14.
-fn spare_free_pass(track: &Track, usable: &[bool], params: &Params) -> Vec<Stat> {
-    let n = track.frames.len();
-    (0..n)
-        .map(|k| {
-            let (nb, class) = neighbours(&track.frames, k, params.window, params.degree, |j| {
-                usable[j]
-            });
-            if nb.is_empty() {
-                return None;
-            }
-            let deg = (nb.len() - 1).min(params.degree);
-            let class = (1 << 14) | (class & 0x1ff) | ((deg as u16) << 9);
-            stat(track, k, &nb, deg).map(|z| (z, class))
-        })
-        .collect()
+fn spare_free_stat(track: &Track, k: usize, usable: &[bool], params: &Params) -> Stat {
+    let (nb, class) = usable_neighbours(track, k, usable, params);
+    if nb.is_empty() {
+        return None;
+    }
+    let deg = (nb.len() - 1).min(params.degree);
+    let class = (1 << 14) | (class & 0x1ff) | ((deg as u16) << 9);
+    stat(track, k, &nb, deg).map(|z| (z, class))
 }
 
-/// A later pass: plain least squares over the accepted neighbours.
-fn plain_pass(track: &Track, accepted: &[bool], params: &Params) -> Vec<Stat> {
-    let n = track.frames.len();
-    (0..n)
-        .map(|k| {
-            let (nb, class) = neighbours(&track.frames, k, params.window, params.degree, |j| {
-                accepted[j]
-            });
-            let (d, class) = fit_degree(nb.len(), class, params.degree, 1)?;
-            stat(track, k, &nb, d).map(|z| (z, class))
-        })
-        .collect()
+/// The later passes: plain least squares over the accepted neighbours.
+fn plain_stat(track: &Track, k: usize, accepted: &[bool], params: &Params) -> Stat {
+    let (nb, class) = usable_neighbours(track, k, accepted, params);
+    let (d, class) = fit_degree(nb.len(), class, params.degree, 1)?;
+    stat(track, k, &nb, d).map(|z| (z, class))
 }
 
 /// The degree a window of `n` neighbours of class `class` is fitted with, and the class with

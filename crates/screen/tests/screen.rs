@@ -14,19 +14,20 @@ fn scene(route: &str, noise: f64, outliers: f64, frames: usize) -> asfm_sim::Out
     asfm_sim::run(&asfm_sim::Input::default(), &sim, &NoProgress).expect("sim runs")
 }
 
+/// The screen of `s`'s tracks with `params`.
+fn screen(s: &asfm_sim::Output, params: &Params) -> Result<asfm_types::TrackScreen, Error> {
+    let input = Input {
+        observations: &s.observations,
+    };
+    run(&input, params, &NoProgress)
+}
+
 #[test]
 fn the_noise_is_measured_within_five_percent_on_both_routes() {
     for route in ["nmc", "flyby"] {
         for sigma in [0.5, 2.0] {
             let s = scene(route, sigma, 0.0, 100);
-            let out = run(
-                &Input {
-                    observations: &s.observations,
-                },
-                &Params::default(),
-                &NoProgress,
-            )
-            .unwrap();
+            let out = screen(&s, &Params::default()).unwrap();
             let ratio = out.noise.sigma_px / sigma;
             assert!(
                 (ratio - 1.0).abs() < 0.05,
@@ -52,14 +53,7 @@ fn the_noise_is_measured_within_five_percent_on_both_routes() {
 #[test]
 fn gross_outliers_are_found_and_sigma_survives_them() {
     let s = scene("flyby", 0.5, 0.1, 60);
-    let out = run(
-        &Input {
-            observations: &s.observations,
-        },
-        &Params::default(),
-        &NoProgress,
-    )
-    .unwrap();
+    let out = screen(&s, &Params::default()).unwrap();
     let truth: BTreeSet<(usize, usize)> = s.truth.outliers.iter().copied().collect();
     let flagged: BTreeSet<(usize, usize)> =
         out.rejected.iter().map(|r| (r.frame, r.point)).collect();
@@ -92,14 +86,7 @@ fn a_given_sigma_is_used_as_is() {
         noise_px: PxLevel::Px(1.0),
         ..Params::default()
     };
-    let out = run(
-        &Input {
-            observations: &s.observations,
-        },
-        &p,
-        &NoProgress,
-    )
-    .unwrap();
+    let out = screen(&s, &p).unwrap();
     assert_eq!(out.noise.sigma_px, 1.0);
     assert_eq!(out.noise.method, NoiseMethod::Given);
     assert!(out.rejected.len() > s.truth.outliers.len() / 2);
@@ -108,10 +95,7 @@ fn a_given_sigma_is_used_as_is() {
 #[test]
 fn too_short_tracks_and_bad_params_are_clear_errors() {
     let s = scene("nmc", 0.5, 0.0, 3);
-    let input = Input {
-        observations: &s.observations,
-    };
-    match run(&input, &Params::default(), &NoProgress) {
+    match screen(&s, &Params::default()) {
         Err(Error::TooFewSightings { .. }) => {}
         other => panic!("expected TooFewSightings, got {other:?}"),
     }
@@ -119,7 +103,7 @@ fn too_short_tracks_and_bad_params_are_clear_errors() {
         alpha: 0.7,
         ..Params::default()
     };
-    match run(&input, &bad, &NoProgress) {
+    match screen(&s, &bad) {
         Err(Error::InvalidParam { field, .. }) => assert_eq!(field, "alpha"),
         other => panic!("expected InvalidParam, got {other:?}"),
     }
@@ -127,10 +111,7 @@ fn too_short_tracks_and_bad_params_are_clear_errors() {
         noise_px: PxLevel::Px(-1.0),
         ..Params::default()
     };
-    assert!(matches!(
-        run(&input, &bad, &NoProgress),
-        Err(Error::InvalidParam { .. })
-    ));
+    assert!(matches!(screen(&s, &bad), Err(Error::InvalidParam { .. })));
 }
 
 #[test]
@@ -141,16 +122,7 @@ fn the_output_is_the_same_on_one_and_two_threads() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| {
-                run(
-                    &Input {
-                        observations: &s.observations,
-                    },
-                    &Params::default(),
-                    &NoProgress,
-                )
-                .unwrap()
-            })
+            .install(|| screen(&s, &Params::default()).unwrap())
     };
     assert_eq!(go(1), go(2));
 }

@@ -3,6 +3,17 @@
 
 use std::process::{Command, Output};
 
+/// The reduced nominal scene of the end-to-end tests: 800 points, 50 frames of the NMC,
+/// `segment.k = 12` (22 segments over-split so small a scene).
+pub const REDUCED_SCENE: [&str; 6] = [
+    "--set",
+    "sim.points=800",
+    "--set",
+    "sim.frames=50",
+    "--set",
+    "segment.k=12",
+];
+
 /// Runs the asfm binary with `args` (logging at error level only).
 pub fn asfm(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_asfm"))
