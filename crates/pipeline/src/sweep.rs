@@ -7,7 +7,8 @@
 //! DIR/sweep.toml         the sweep as run (its axes, base and extra --set overrides)
 //! DIR/runs/<name>/       one normal run folder per run (config.toml, manifest.json, artifacts)
 //! DIR/summary.csv|json   one row per run: axis values, status, pass, score, times, every metric
-//! DIR/figures/           metrics against the swept parameter; the score contour for two numbers
+//! DIR/figures/           metrics against the swept parameters (with two or more numbers, slices
+//!                        through the reference run); the score contour for two numbers
 //! DIR/jobs.txt           (--emit-jobs) one self-contained `asfm run` command per run
 //! ```
 //!
@@ -1130,51 +1131,78 @@ impl Summary {
         t.line()
     }
 
-    /// The sweep's figures as (file stem, figure). With a numeric axis x (the last one with
-    /// two or more values): `overview` (the score and every threshold metric in panels) and
-    /// one figure per metric against x, one line per combination of the other axes' values.
-    /// With a second numeric axis y: `score_contour` over (x, y) (one per combination of the
-    /// remaining axes). Nothing when no axis is numeric.
-    pub fn figures(&self) -> Result<Vec<(String, asfm_plot::Figure)>, Error> {
+    /// The numeric axes with two or more values, in sweep order.
+    fn numeric_axes(&self) -> Vec<usize> {
         let axes = &self.sweep.axes;
-        let numeric: Vec<usize> = (0..axes.len())
+        (0..axes.len())
             .filter(|&i| axes[i].is_numeric() && axes[i].values.len() >= 2)
-            .collect();
-        let Some(&xi) = numeric.last() else {
-            return Ok(vec![]);
-        };
-        let plot_err = |e: asfm_plot::Error| Error::Stage {
-            stage: "sweep figures".into(),
-            reason: e.to_string(),
-        };
-        let x_label = axis_label(&axes[xi]);
-        // Series: the other axes' value combinations, in sweep order.
-        let others: Vec<usize> = (0..axes.len()).filter(|&i| i != xi).collect();
-        let series_key = |r: &RunResult| -> Vec<String> {
-            others.iter().map(|&i| value_text(&r.values[i])).collect()
-        };
+            .collect()
+    }
+
+    /// The x axis of the figures: the last numeric axis (other than `not`) with three or
+    /// more values, else the last with two. With `not` the x axis, the contour's y axis.
+    fn x_axis(&self, not: Option<usize>) -> Option<usize> {
+        let candidates = || self.numeric_axes().into_iter().filter(|&i| Some(i) != not);
+        candidates()
+            .rfind(|&i| self.sweep.axes[i].values.len() >= 3)
+            .or_else(|| candidates().next_back())
+    }
+
+    /// Per axis, the index of the value at which the slice figures hold it: the value a run
+    /// gets when the axis is not swept (from the base, the sets, else the default) when it is
+    /// one of the axis' values, else the first value. For the robustness preset: σ = 0.5 px
+    /// (the default), no outliers, no slides.
+    fn reference_values(&self) -> Vec<usize> {
+        let resolved = toml::to_string(&self.sweep.base)
+            .ok()
+            .and_then(|base| Config::resolve(Some(&base), "reference", &self.sweep.sets).ok())
+            .and_then(|c| toml::Table::try_from(c).ok());
+        self.sweep
+            .axes
+            .iter()
+            .map(|a| {
+                let Some(default) = resolved.as_ref().and_then(|t| lookup(t, &a.key)) else {
+                    return 0;
+                };
+                a.values
+                    .iter()
+                    .position(|v| match (number(v), number(default)) {
+                        (Some(x), Some(d)) => x == d,
+                        _ => v == default,
+                    })
+                    .unwrap_or(0)
+            })
+            .collect()
+    }
+
+    /// `rows` grouped by their values of the axes `by`, in sweep order, each group named by
+    /// the axes of `by` with more than one value (`nmc`, `outlier_fraction=0.1`; the sweep's
+    /// name when none has).
+    fn series<'a>(
+        &self,
+        rows: impl IntoIterator<Item = &'a RunResult>,
+        by: &[usize],
+    ) -> Vec<(String, Vec<&'a RunResult>)> {
+        let axes = &self.sweep.axes;
         let mut groups: Vec<(Vec<String>, Vec<&RunResult>)> = Vec::new();
-        for r in &self.rows {
-            let k = series_key(r);
+        for r in rows {
+            let k: Vec<String> = by.iter().map(|&i| value_text(&r.values[i])).collect();
             match groups.iter_mut().find(|g| g.0 == k) {
                 Some(g) => g.1.push(r),
                 None => groups.push((k, vec![r])),
             }
         }
-        let varying: Vec<usize> = others
-            .iter()
-            .enumerate()
-            .filter(|(_, i)| axes[**i].values.len() > 1)
-            .map(|(pos, _)| pos)
+        let varying: Vec<usize> = (0..by.len())
+            .filter(|&pos| axes[by[pos]].values.len() > 1)
             .collect();
-        let series_name = |k: &[String]| -> String {
+        let name = |k: &[String]| -> String {
             if varying.is_empty() {
                 return self.sweep.name.clone();
             }
             varying
                 .iter()
                 .map(|&pos| {
-                    let a = &axes[others[pos]];
+                    let a = &axes[by[pos]];
                     if a.is_numeric() {
                         format!("{}={}", a.leaf(), k[pos])
                     } else {
@@ -1184,48 +1212,171 @@ impl Summary {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
-        let x_of = |r: &RunResult| number(&r.values[xi]).unwrap_or(f64::NAN);
-        let make_panel = |title: String,
-                          key: &str,
-                          y_label: String,
-                          threshold: Option<f64>,
-                          value: &dyn Fn(&RunResult) -> Option<f64>| {
-            asfm_plot::Panel {
-                title,
-                y_label,
-                threshold,
-                integer: is_count(key),
-                series: groups
-                    .iter()
-                    .map(|(k, rows)| asfm_plot::Series {
-                        name: series_name(k),
-                        points: rows
-                            .iter()
-                            .map(|r| (x_of(r), value(r).unwrap_or(f64::NAN)))
-                            .collect(),
-                    })
-                    .collect(),
-            }
-        };
-        let metric =
-            |key: String| move |r: &RunResult| r.evaluation.as_ref().and_then(|e| e.get(&key));
-        let score_panel = make_panel(
+        groups
+            .into_iter()
+            .map(|(k, rows)| (name(&k), rows))
+            .collect()
+    }
+
+    /// The combined score and every threshold metric against axis `xi`, one panel each, one
+    /// line per group.
+    fn threshold_panels(
+        &self,
+        groups: &[(String, Vec<&RunResult>)],
+        xi: usize,
+    ) -> Vec<asfm_plot::Panel> {
+        let mut panels = vec![score_panel(
             "combined score (1 = perfect, 0.5 = every threshold just met)".into(),
-            "score",
-            "score".into(),
-            Some(0.5),
-            &|r: &RunResult| r.score(),
-        );
-        let mut panels = vec![score_panel.clone()];
+            groups,
+            xi,
+        )];
         for t in &THRESHOLDS {
-            panels.push(make_panel(
+            let key = t.key.to_string();
+            panels.push(panel(
                 format!("{} ({})", t.label, t.describe()),
                 t.key,
                 format!("{} ({})", t.key, t.unit),
                 self.line(t),
-                &metric(t.key.to_string()),
+                groups,
+                xi,
+                &|r: &RunResult| r.evaluation.as_ref().and_then(|e| e.get(&key)),
             ));
         }
+        panels
+    }
+
+    /// The slice figures of a sweep with two or more numeric axes, for each numeric axis a
+    /// with three or more values, the other numeric axes at their reference value
+    /// ([`Summary::reference_values`]):
+    ///
+    /// - `overview_vs_<a>`: the score and every threshold metric against a, one line per
+    ///   combination of the non-numeric axes (the route);
+    /// - `score_vs_<a>_by_<b>` for each other numeric axis b: the score against a, one line
+    ///   per value of b, one panel per combination of the non-numeric axes (the remaining
+    ///   numeric axes at their reference).
+    fn slice_figures(&self) -> Vec<PanelFigure> {
+        let axes = &self.sweep.axes;
+        let numeric = self.numeric_axes();
+        if numeric.len() < 2 {
+            return vec![];
+        }
+        let xi = self.x_axis(None);
+        let reference = self.reference_values();
+        let parts = self.sweep.name_parts();
+        // Every numeric axis but `free` at its reference value.
+        let at_reference = |r: &RunResult, free: &[usize]| {
+            numeric
+                .iter()
+                .filter(|i| !free.contains(i))
+                .all(|&i| r.values[i] == axes[i].values[reference[i]])
+        };
+        let held = |free: &[usize]| -> String {
+            numeric
+                .iter()
+                .filter(|i| !free.contains(i))
+                .map(|&i| {
+                    format!(
+                        "{}={}",
+                        axes[i].leaf(),
+                        value_text(&axes[i].values[reference[i]])
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let by: Vec<usize> = (0..axes.len()).filter(|i| !numeric.contains(i)).collect();
+        let mut out = Vec::new();
+        for &a in numeric.iter().filter(|&&i| axes[i].values.len() >= 3) {
+            let x_label = axis_label(&axes[a]);
+            let rows = self.rows.iter().filter(|r| at_reference(r, &[a]));
+            let groups = self.series(rows, &by);
+            out.push(PanelFigure {
+                name: format!("overview_vs_{}", parts[a]),
+                title: format!(
+                    "sweep {}: threshold metrics against {} ({})",
+                    self.sweep.name,
+                    axes[a].key,
+                    held(&[a])
+                ),
+                x_label: x_label.clone(),
+                panels: self.threshold_panels(&groups, a),
+                columns: 4,
+            });
+            for &b in numeric.iter().filter(|&&i| i != a) {
+                // With nothing else varying, this is the `score` figure again.
+                if Some(a) == xi
+                    && (0..axes.len()).all(|i| i == a || i == b || axes[i].values.len() < 2)
+                {
+                    continue;
+                }
+                let rows = self.rows.iter().filter(|r| at_reference(r, &[a, b]));
+                let held_ab = held(&[a, b]);
+                let title = if held_ab.is_empty() {
+                    format!(
+                        "combined score against {}, one line per {}",
+                        axes[a].leaf(),
+                        axes[b].leaf()
+                    )
+                } else {
+                    format!(
+                        "combined score against {}, one line per {} ({held_ab})",
+                        axes[a].leaf(),
+                        axes[b].leaf()
+                    )
+                };
+                let panels: Vec<asfm_plot::Panel> = self
+                    .series(rows, &by)
+                    .into_iter()
+                    .map(|(name, rows)| {
+                        let lines = self.series(rows, &[b]);
+                        let panel_title = if by.iter().any(|&i| axes[i].values.len() > 1) {
+                            format!("combined score, {name}")
+                        } else {
+                            title.clone()
+                        };
+                        // Side by side on one scale.
+                        asfm_plot::Panel {
+                            y_range: Some((0.0, 1.0)),
+                            ..score_panel(panel_title, &lines, a)
+                        }
+                    })
+                    .collect();
+                out.push(PanelFigure {
+                    name: format!("score_vs_{}_by_{}", parts[a], parts[b]),
+                    title: format!("sweep {}: {title}", self.sweep.name),
+                    x_label: x_label.clone(),
+                    columns: panels.len().min(2),
+                    panels,
+                });
+            }
+        }
+        out
+    }
+
+    /// The sweep's figures as (file stem, figure). With a numeric axis x (the last one with
+    /// three or more values, else the last one with two): `overview` (the score and every
+    /// threshold metric in panels) and one figure per metric against x, one line per
+    /// combination of the other axes' values. With two or more numeric axes, the slices
+    /// through the reference run (`overview_vs_<axis>`, `score_vs_<axis>_by_<other>`, see
+    /// docs/SWEEPS.md).
+    /// With a second numeric axis y (chosen as x is, among the others): `score_contour` over
+    /// (x, y) (one per combination of the remaining axes). Nothing when no axis is numeric.
+    pub fn figures(&self) -> Result<Vec<(String, asfm_plot::Figure)>, Error> {
+        let axes = &self.sweep.axes;
+        let Some(xi) = self.x_axis(None) else {
+            return Ok(vec![]);
+        };
+        let plot_err = |e: asfm_plot::Error| Error::Stage {
+            stage: "sweep figures".into(),
+            reason: e.to_string(),
+        };
+        let x_label = axis_label(&axes[xi]);
+        // Series: the other axes' value combinations, in sweep order.
+        let others: Vec<usize> = (0..axes.len()).filter(|&i| i != xi).collect();
+        let groups = self.series(&self.rows, &others);
+        let x_of = |r: &RunResult| number(&r.values[xi]).unwrap_or(f64::NAN);
+        let panels = self.threshold_panels(&groups, xi);
+        let score_panel = panels[0].clone();
         let mut figures = vec![(
             "overview".to_string(),
             asfm_plot::metric_panels(
@@ -1243,6 +1394,11 @@ impl Summary {
             "score".into(),
             asfm_plot::metric_panels("", &x_label, &[score_panel], 1).map_err(plot_err)?,
         ));
+        for f in self.slice_figures() {
+            let figure = asfm_plot::metric_panels(&f.title, &f.x_label, &f.panels, f.columns)
+                .map_err(plot_err)?;
+            figures.push((f.name, figure));
+        }
         let mut keys: Vec<String> = self.metric_keys();
         keys.push("run_time_s".into());
         for key in keys {
@@ -1250,7 +1406,8 @@ impl Summary {
             let value: MetricOf = if key == "run_time_s" {
                 Box::new(|r: &RunResult| r.run_time_s)
             } else {
-                Box::new(metric(key.clone()))
+                let key = key.clone();
+                Box::new(move |r: &RunResult| r.evaluation.as_ref().and_then(|e| e.get(&key)))
             };
             if !self
                 .rows
@@ -1268,11 +1425,13 @@ impl Summary {
                 None if key.ends_with("_s") || key.starts_with("timing_s.") => format!("{key} (s)"),
                 None => key.clone(),
             };
-            let panel = make_panel(
+            let panel = panel(
                 title,
                 &key,
                 y_label,
                 threshold.and_then(|t| self.line(t)),
+                &groups,
+                xi,
                 &*value,
             );
             figures.push((
@@ -1281,8 +1440,7 @@ impl Summary {
             ));
         }
         // The contour of the score over two numeric axes.
-        if numeric.len() >= 2 {
-            let yi = numeric[numeric.len() - 2];
+        if let Some(yi) = self.x_axis(Some(xi)) {
             let xs: Vec<f64> = axes[xi].values.iter().filter_map(number).collect();
             let ys: Vec<f64> = axes[yi].values.iter().filter_map(number).collect();
             let rest: Vec<usize> = (0..axes.len()).filter(|&i| i != xi && i != yi).collect();
@@ -1324,12 +1482,22 @@ impl Summary {
                     .filter(|(i, _)| axes[**i].values.len() > 1)
                     .map(|(&i, v)| format!("_{}={}", sanitize(axes[i].leaf()), sanitize(v)))
                     .collect();
-                let over = format!(
-                    "{} and {}{}",
-                    axes[xi].leaf(),
-                    axes[yi].leaf(),
-                    suffix.replace('_', " ")
-                );
+                let others: Vec<String> = rest
+                    .iter()
+                    .zip(&combo)
+                    .filter(|(i, _)| axes[**i].values.len() > 1)
+                    .map(|(&i, v)| format!("{}={v}", axes[i].leaf()))
+                    .collect();
+                let over = if others.is_empty() {
+                    format!("{} and {}", axes[xi].leaf(), axes[yi].leaf())
+                } else {
+                    format!(
+                        "{} and {}, {}",
+                        axes[xi].leaf(),
+                        axes[yi].leaf(),
+                        others.join(", ")
+                    )
+                };
                 let y_label = axis_label(&axes[yi]);
                 let draw = |title: &str, xs: &[f64], ys: &[f64], z: &[Vec<f64>]| {
                     asfm_plot::contour(
@@ -1380,6 +1548,76 @@ impl Summary {
     }
 }
 
+/// A panel figure before it is drawn (so that tests can read its series).
+#[derive(Debug, Clone)]
+struct PanelFigure {
+    /// The file stem.
+    name: String,
+    /// The figure's title.
+    title: String,
+    /// The x axis label.
+    x_label: String,
+    /// The panels, drawn in a grid of `columns`.
+    panels: Vec<asfm_plot::Panel>,
+    columns: usize,
+}
+
+/// One panel: `value` of each group's rows against axis `xi`, one line per group; a run
+/// without the value (a failed run, a missing metric) is a NaN, which breaks the line.
+fn panel(
+    title: String,
+    key: &str,
+    y_label: String,
+    threshold: Option<f64>,
+    groups: &[(String, Vec<&RunResult>)],
+    xi: usize,
+    value: &dyn Fn(&RunResult) -> Option<f64>,
+) -> asfm_plot::Panel {
+    asfm_plot::Panel {
+        title,
+        y_label,
+        threshold,
+        integer: is_count(key),
+        y_range: None,
+        series: groups
+            .iter()
+            .map(|(name, rows)| asfm_plot::Series {
+                name: name.clone(),
+                points: rows
+                    .iter()
+                    .map(|r| {
+                        (
+                            number(&r.values[xi]).unwrap_or(f64::NAN),
+                            value(r).unwrap_or(f64::NAN),
+                        )
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+/// The combined score against axis `xi`, the threshold line at 0.5.
+fn score_panel(title: String, groups: &[(String, Vec<&RunResult>)], xi: usize) -> asfm_plot::Panel {
+    panel(
+        title,
+        "score",
+        "score".into(),
+        Some(0.5),
+        groups,
+        xi,
+        &|r: &RunResult| r.score(),
+    )
+}
+
+/// The value at a dotted key (`sim.noise_px`) of a configuration table.
+fn lookup<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+    match key.split_once('.') {
+        Some((head, rest)) => lookup(table.get(head)?.as_table()?, rest),
+        None => table.get(key),
+    }
+}
+
 /// A metric of a summary row.
 type MetricOf = Box<dyn Fn(&RunResult) -> Option<f64>>;
 
@@ -1401,6 +1639,9 @@ fn axis_label(axis: &Axis) -> String {
     match axis.key.as_str() {
         "sim.theta_deg" => "illumination offset θ (deg)".into(),
         "sim.completion" => "NMC completion (fraction of the ellipse)".into(),
+        "sim.noise_px" => "image noise σ (px)".into(),
+        "sim.outlier_fraction" => "gross outliers (fraction of sightings)".into(),
+        "sim.slide_fraction" => "sliding tracks (fraction of tracks)".into(),
         k if k.ends_with("_deg") => format!("{k} (deg)"),
         k if k.ends_with("_px") => format!("{k} (px)"),
         k if k.ends_with("_s") => format!("{k} (s)"),
@@ -1687,5 +1928,394 @@ values = [-30, 0.5, 30]
         assert_eq!(s.plan().unwrap()[0].name, "sim.seed=1+segment.seed=3");
         assert_eq!(shell_quote("/a/b=c+d"), "/a/b=c+d");
         assert_eq!(shell_quote("/a b/it's"), r"'/a b/it'\''s'");
+    }
+}
+
+#[cfg(test)]
+mod figure_tests {
+    use super::*;
+
+    /// A summary of `sweep` without running anything: each row's evaluation is `eval(values)`
+    /// (`None` makes a failed row).
+    pub(super) fn fake_summary(
+        sweep: &str,
+        eval: &dyn Fn(&[toml::Value]) -> Option<Evaluation>,
+    ) -> Summary {
+        let sweep = Sweep::parse(sweep, "fake").unwrap();
+        let rows = sweep
+            .plan()
+            .unwrap()
+            .into_iter()
+            .map(|p| {
+                let evaluation = eval(&p.values);
+                RunResult {
+                    index: p.index,
+                    name: p.name,
+                    values: p.values,
+                    status: if evaluation.is_some() {
+                        RunStatus::Ran
+                    } else {
+                        RunStatus::Failed
+                    },
+                    error: evaluation.is_none().then(|| "it failed".to_string()),
+                    run_time_s: evaluation.as_ref().map(|_| 12.5),
+                    evaluation,
+                    wall_s: None,
+                }
+            })
+            .collect();
+        Summary {
+            sweep,
+            rows,
+            wall_s: None,
+            jobs: None,
+        }
+    }
+
+    /// An evaluation whose errors grow with `bad` (0 = perfect).
+    pub(super) fn graded(bad: f64) -> Evaluation {
+        let mut e = Evaluation::default();
+        for (k, v) in [
+            ("segmentation.misclassification", 0.01 * bad),
+            ("segmentation.parts_found", 6.0 + (bad / 2.0).floor()),
+            ("segmentation.parts_truth", 6.0),
+            ("chain.joints_matched", 5.0 - (bad / 3.0).floor().min(5.0)),
+            ("chain.joints_truth", 5.0),
+            ("chain.tree_correct", if bad < 2.0 { 1.0 } else { 0.0 }),
+            ("reconstruction.e3d", 0.005 * bad),
+            ("joints.axis_error_deg", 0.5 * bad),
+            ("joints.location_error", 0.02 * bad),
+            ("workspace.pgc", 1.0 - 0.01 * bad),
+            ("timing_s.rigid", 3.0 + bad),
+        ] {
+            e.set(k, Some(v));
+        }
+        // Eφrange missing at the worst runs: a NaN in its panels.
+        if bad < 4.0 {
+            e.set("joints.angle_range_error_deg", Some(0.4 * bad));
+        }
+        e
+    }
+
+    pub(super) fn num(v: &toml::Value) -> f64 {
+        number(v).unwrap()
+    }
+
+    pub(super) const ILLUMINATION: &str = r#"
+name = "illumination"
+[[axis]]
+key = "sim.route"
+values = ["nmc", "flyby"]
+[[axis]]
+key = "sim.theta_deg"
+values = [-90, -45, 0, 45, 90]
+"#;
+
+    pub(super) const COMPLETION: &str = r#"
+name = "nmc-completion"
+[base.sim]
+route = "nmc"
+[[axis]]
+key = "sim.completion"
+values = [0.25, 0.5, 0.75, 1.0]
+[[axis]]
+key = "sim.theta_deg"
+values = [-90, -45, 0, 45, 90]
+"#;
+
+    pub(super) fn illumination() -> Summary {
+        fake_summary(ILLUMINATION, &|v| {
+            let theta = num(&v[1]);
+            (theta != 45.0 || value_text(&v[0]) == "flyby").then(|| {
+                graded(theta.abs() / 15.0 + if value_text(&v[0]) == "nmc" { 0.0 } else { 1.0 })
+            })
+        })
+    }
+
+    pub(super) fn completion() -> Summary {
+        fake_summary(COMPLETION, &|v| {
+            Some(graded(num(&v[1]).abs() / 15.0 + 4.0 * (1.0 - num(&v[0]))))
+        })
+    }
+
+    const ROBUST: &str = r#"
+name = "robust"
+[[axis]]
+key = "sim.route"
+values = ["nmc", "flyby"]
+[[axis]]
+key = "sim.noise_px"
+values = [0.25, 0.5, 1.0, 2.0]
+[[axis]]
+key = "sim.outlier_fraction"
+values = [0.0, 0.1, 0.2]
+[[axis]]
+key = "sim.slide_fraction"
+values = [0.0, 0.05]
+"#;
+
+    /// How bad a fake robustness run is: σ, outliers and slides add up, the fly-by is worse.
+    fn badness(v: &[toml::Value]) -> f64 {
+        let flyby = if value_text(&v[0]) == "flyby" {
+            0.5
+        } else {
+            0.0
+        };
+        2.0 * num(&v[1]) + 10.0 * num(&v[2]) + 20.0 * num(&v[3]) + flyby
+    }
+
+    /// The NMC at σ = 1 px without outliers or slides failed.
+    fn robust() -> Summary {
+        fake_summary(ROBUST, &|v| {
+            let failed = value_text(&v[0]) == "nmc"
+                && num(&v[1]) == 1.0
+                && num(&v[2]) == 0.0
+                && num(&v[3]) == 0.0;
+            (!failed).then(|| graded(badness(v)))
+        })
+    }
+
+    fn same(got: &[(f64, f64)], want: &[(f64, f64)]) -> bool {
+        got.len() == want.len()
+            && got.iter().zip(want).all(|(g, w)| {
+                g.0 == w.0 && ((g.1 - w.1).abs() < 1e-12 || (g.1.is_nan() && w.1.is_nan()))
+            })
+    }
+
+    fn names(series: &[asfm_plot::Series]) -> Vec<&str> {
+        series.iter().map(|s| s.name.as_str()).collect()
+    }
+
+    #[test]
+    fn two_numeric_axes_get_the_metrics_against_each_through_the_reference_run() {
+        let s = robust();
+        let slices = s.slice_figures();
+        let stems: Vec<&str> = slices.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(
+            stems,
+            [
+                "overview_vs_noise_px",
+                "score_vs_noise_px_by_outlier_fraction",
+                "score_vs_noise_px_by_slide_fraction",
+                "overview_vs_outlier_fraction",
+                "score_vs_outlier_fraction_by_noise_px",
+                "score_vs_outlier_fraction_by_slide_fraction",
+            ],
+            "slide_fraction has two values: no figure against it"
+        );
+        let score_at = |route: &str, sigma: f64, outliers: f64, slides: f64| {
+            let v: Vec<toml::Value> =
+                vec![route.into(), sigma.into(), outliers.into(), slides.into()];
+            score(&graded(badness(&v)))
+        };
+
+        // Against σ: outliers and slides at 0 (their defaults), one line per route; the
+        // failed run is a NaN, not a missing point.
+        let vs_sigma = &slices[0];
+        assert!(
+            vs_sigma
+                .title
+                .contains("(outlier_fraction=0, slide_fraction=0)"),
+            "{}",
+            vs_sigma.title
+        );
+        assert_eq!(vs_sigma.x_label, "image noise σ (px)");
+        assert_eq!(vs_sigma.panels.len(), 1 + THRESHOLDS.len());
+        for p in &vs_sigma.panels {
+            assert_eq!(names(&p.series), ["nmc", "flyby"], "{}", p.title);
+            for line in &p.series {
+                let xs: Vec<f64> = line.points.iter().map(|p| p.0).collect();
+                assert_eq!(xs, [0.25, 0.5, 1.0, 2.0], "{} {}", p.title, line.name);
+            }
+        }
+        let sigmas = [0.25, 0.5, 1.0, 2.0];
+        let want = |route: &str| -> Vec<(f64, f64)> {
+            sigmas
+                .iter()
+                .map(|&x| {
+                    let failed = route == "nmc" && x == 1.0;
+                    (
+                        x,
+                        if failed {
+                            f64::NAN
+                        } else {
+                            score_at(route, x, 0.0, 0.0)
+                        },
+                    )
+                })
+                .collect()
+        };
+        let score_panel = &vs_sigma.panels[0];
+        assert_eq!(score_panel.threshold, Some(0.5));
+        assert!(
+            same(&score_panel.series[0].points, &want("nmc")),
+            "{:?}",
+            score_panel.series[0]
+        );
+        assert!(
+            same(&score_panel.series[1].points, &want("flyby")),
+            "{:?}",
+            score_panel.series[1]
+        );
+        let e3d = vs_sigma
+            .panels
+            .iter()
+            .find(|p| p.title.starts_with("E3D"))
+            .unwrap();
+        assert_eq!(e3d.threshold, Some(0.02));
+        let e3d_flyby: Vec<(f64, f64)> = sigmas
+            .iter()
+            .map(|&x| (x, 0.005 * (2.0 * x + 0.5)))
+            .collect();
+        assert!(
+            same(&e3d.series[1].points, &e3d_flyby),
+            "{:?}",
+            e3d.series[1]
+        );
+        // Eφrange is missing where the run is bad (σ = 2 px): a NaN.
+        let range = vs_sigma
+            .panels
+            .iter()
+            .find(|p| p.title.starts_with("Eφrange"))
+            .unwrap();
+        assert!(range.series[1].points[3].1.is_nan());
+        assert!(range.series[1].points[2].1.is_finite());
+
+        // Against the outlier share: σ at its default 0.5 px, slides at 0.
+        let vs_outliers = &slices[3];
+        assert!(
+            vs_outliers
+                .title
+                .contains("(noise_px=0.5, slide_fraction=0)"),
+            "{}",
+            vs_outliers.title
+        );
+        let shares = [0.0, 0.1, 0.2];
+        let want: Vec<(f64, f64)> = shares
+            .iter()
+            .map(|&o| (o, score_at("nmc", 0.5, o, 0.0)))
+            .collect();
+        assert!(same(&vs_outliers.panels[0].series[0].points, &want));
+
+        // The score against σ, one panel per route, one line per outlier share.
+        let by = &slices[1];
+        let titles: Vec<&str> = by.panels.iter().map(|p| p.title.as_str()).collect();
+        assert_eq!(titles, ["combined score, nmc", "combined score, flyby"]);
+        assert!(by.title.contains("(slide_fraction=0)"), "{}", by.title);
+        for p in &by.panels {
+            assert_eq!(
+                p.y_range,
+                Some((0.0, 1.0)),
+                "the route panels share a scale"
+            );
+            assert_eq!(
+                names(&p.series),
+                [
+                    "outlier_fraction=0",
+                    "outlier_fraction=0.1",
+                    "outlier_fraction=0.2"
+                ]
+            );
+        }
+        let want: Vec<(f64, f64)> = sigmas
+            .iter()
+            .map(|&x| (x, score_at("flyby", x, 0.2, 0.0)))
+            .collect();
+        assert!(same(&by.panels[1].series[2].points, &want));
+        let by_slides = &slices[2];
+        assert_eq!(
+            names(&by_slides.panels[0].series),
+            ["slide_fraction=0", "slide_fraction=0.05"]
+        );
+        assert!(by_slides.title.contains("(outlier_fraction=0)"));
+
+        // Every figure draws, the failed run and the missing metric notwithstanding; the
+        // per-metric figures are against the outlier share (the last axis with ≥ 3 values).
+        let figures = s.figures().unwrap();
+        let all: Vec<&str> = figures.iter().map(|f| f.0.as_str()).collect();
+        for stem in stems
+            .iter()
+            .chain(&["overview", "score", "reconstruction_e3d"])
+        {
+            assert!(all.contains(stem), "no {stem} in {all:?}");
+        }
+        assert!(
+            all.contains(&"score_contour_route=nmc_slide_fraction=0"),
+            "{all:?}"
+        );
+        let overview = &figures.iter().find(|f| f.0 == "overview").unwrap().1;
+        assert!(overview.svg.contains("against sim.outlier_fraction"));
+        let slice = &figures
+            .iter()
+            .find(|f| f.0 == "overview_vs_noise_px")
+            .unwrap()
+            .1;
+        assert!(slice.png.starts_with(b"\x89PNG") && slice.svg.contains("flyby"));
+    }
+
+    #[test]
+    fn the_reference_value_is_the_runs_default_when_swept_else_the_first() {
+        let text = ROBUST.replace("[0.25, 0.5, 1.0, 2.0]", "[1.0, 2.0, 4.0]");
+        let s = fake_summary(&text, &|v| Some(graded(badness(v))));
+        let vs_outliers = s
+            .slice_figures()
+            .into_iter()
+            .find(|f| f.name == "overview_vs_outlier_fraction")
+            .unwrap();
+        assert!(
+            vs_outliers.title.contains("(noise_px=1, "),
+            "{}",
+            vs_outliers.title
+        );
+        // The sweep's sets move the default.
+        let text = text.replace(
+            "name = \"robust\"",
+            "name = \"robust\"\nsets = [\"sim.noise_px=2\"]",
+        );
+        let s = fake_summary(&text, &|v| Some(graded(badness(v))));
+        assert_eq!(s.reference_values(), [0, 1, 0, 0]);
+    }
+
+    #[test]
+    fn one_numeric_axis_gets_no_slice_figures() {
+        let s = illumination();
+        assert!(s.slice_figures().is_empty());
+        let stems: Vec<String> = s.figures().unwrap().into_iter().map(|f| f.0).collect();
+        assert_eq!(&stems[..2], ["overview", "score"]);
+        assert!(stems.iter().all(|s| !s.contains("_vs_")), "{stems:?}");
+        assert_eq!(stems.last().map(String::as_str), Some("run_time_s"));
+        // θ against completion but not again the `score` figure (nothing else varies).
+        let stems: Vec<String> = completion()
+            .figures()
+            .unwrap()
+            .into_iter()
+            .map(|f| f.0)
+            .collect();
+        for stem in [
+            "overview_vs_completion",
+            "overview_vs_theta_deg",
+            "score_vs_completion_by_theta_deg",
+        ] {
+            assert!(stems.iter().any(|s| s == stem), "no {stem} in {stems:?}");
+        }
+        assert!(
+            !stems
+                .iter()
+                .any(|s| s == "score_vs_theta_deg_by_completion")
+        );
+    }
+
+    /// Writes the figures of the fake illumination and completion sweeps into
+    /// $ASFM_FIGURE_DUMP (to compare the figures before and after a change byte for byte).
+    #[test]
+    #[ignore = "a tool: ASFM_FIGURE_DUMP=DIR cargo test -p asfm-pipeline dump -- --ignored"]
+    fn dump_fake_sweep_figures() {
+        let dir = PathBuf::from(std::env::var("ASFM_FIGURE_DUMP").unwrap());
+        for (name, s) in [
+            ("illumination", illumination()),
+            ("completion", completion()),
+        ] {
+            s.write(&dir.join(name)).unwrap();
+        }
     }
 }

@@ -547,8 +547,16 @@ impl Draw for Contour<'_> {
         let (xl, xh) = span(self.xs.iter().copied());
         let (yl, yh) = span(self.ys.iter().copied());
         let xl = self.xs.first().copied().unwrap_or(xl).min(xl + 0.0);
+        // A long title (a sweep's contour names its axes and the other axes' values) gets a
+        // smaller font so that it fits the plot's width instead of running off both edges.
+        let chars = self.title.chars().count() as u32;
+        let title_px = if chars <= 64 {
+            26
+        } else {
+            (26 * 64 / chars).max(14)
+        };
         let mut chart = ChartBuilder::on(&main)
-            .caption(self.title, text(26))
+            .caption(self.title, text(title_px))
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(75)

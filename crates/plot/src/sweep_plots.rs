@@ -22,6 +22,9 @@ pub struct Panel {
     /// Whether the metric is a count or a yes/no: integer ticks, and the y range covers at
     /// least one unit around the values.
     pub integer: bool,
+    /// The y values the panel covers whatever its values (`Some((0.0, 1.0))` for a score, so
+    /// that panels side by side share a scale); `None`: the values' and the threshold's span.
+    pub y_range: Option<(f64, f64)>,
 }
 
 struct Panels<'a> {
@@ -69,6 +72,11 @@ fn tick(v: f64, range: f64) -> String {
     format!("{v:.digits$}")
 }
 
+/// The colour of the i-th series: the palette without its red, which is the threshold's.
+fn series_colour(i: usize) -> RGBColor {
+    colour(if i >= 3 { i + 1 } else { i })
+}
+
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
@@ -78,13 +86,17 @@ fn draw_panel<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let all = || panel.series.iter().flat_map(|s| s.points.iter());
     let (xl, xh) = span(all().map(|p| p.0));
-    let (mut yl, mut yh) = span(all().map(|p| p.1).chain(panel.threshold));
+    let (mut yl, mut yh) = match panel.y_range {
+        Some((l, h)) => span([l, h].into_iter()),
+        None => span(all().map(|p| p.1).chain(panel.threshold)),
+    };
     if panel.integer {
         yl = yl.min(yl.ceil() - 0.5);
         yh = yh.max(yh.floor() + 0.5);
     }
-    if legend {
-        // Headroom for the legend box, so that it does not hide the top points.
+    if legend || panel.y_range.is_some() {
+        // Headroom for the legend box, so that it does not hide the top points (in every
+        // panel of a fixed range, so that they keep one scale).
         let entries = panel.series.len() + usize::from(panel.threshold.is_some());
         yh += (yh - yl) * (0.06 * entries as f64).min(0.5);
     }
@@ -134,7 +146,7 @@ fn draw_panel<DB: DrawingBackend>(
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], red.stroke_width(2)));
     }
     for (i, s) in panel.series.iter().enumerate() {
-        let c = colour(i);
+        let c = series_colour(i);
         let pieces = runs(&s.points);
         for (k, piece) in pieces.iter().enumerate() {
             let line = chart
@@ -308,6 +320,7 @@ mod tests {
             ],
             threshold,
             integer: false,
+            y_range: None,
         }
     }
 
