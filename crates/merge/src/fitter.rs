@@ -62,15 +62,26 @@ pub trait Fitter: Sync {
         None
     }
 
-    /// How well `body` explains the subset `points` of its points: the median over them of
-    /// the squared per-point reprojection RMS (`point_rms_px`, pixels²); +∞ when none of them
-    /// has a finite RMS.
-    fn side_cost(&self, body: &RigidBody, points: &[PointIdx]) -> f64 {
-        let mut v: Vec<f64> = points
+    /// Per point of the subset `points` that `body` holds, its squared reprojection RMS
+    /// (pixels²), finite values only, in the order of `points`. Default: `point_rms_px`².
+    fn point_costs(&self, body: &RigidBody, points: &[PointIdx]) -> Vec<(PointIdx, f64)> {
+        points
             .iter()
-            .filter_map(|p| body.points.binary_search(p).ok())
-            .map(|i| body.point_rms_px[i].powi(2))
-            .filter(|x| x.is_finite())
+            .filter_map(|&p| {
+                let i = body.points.binary_search(&p).ok()?;
+                let c = body.point_rms_px[i].powi(2);
+                c.is_finite().then_some((p, c))
+            })
+            .collect()
+    }
+
+    /// How well `body` explains the subset `points` of its points: the median of
+    /// [`Fitter::point_costs`]; +∞ when there is none.
+    fn side_cost(&self, body: &RigidBody, points: &[PointIdx]) -> f64 {
+        let mut v: Vec<f64> = self
+            .point_costs(body, points)
+            .into_iter()
+            .map(|(_, c)| c)
             .collect();
         if v.is_empty() {
             return f64::INFINITY;
@@ -119,6 +130,10 @@ impl<F: Fitter + ?Sized> Fitter for &F {
 
     fn score_point(&self, body: &RigidBody, p: PointIdx) -> Option<crate::reassign::PointScore> {
         (**self).score_point(body, p)
+    }
+
+    fn point_costs(&self, body: &RigidBody, points: &[PointIdx]) -> Vec<(PointIdx, f64)> {
+        (**self).point_costs(body, points)
     }
 
     fn side_cost(&self, body: &RigidBody, points: &[PointIdx]) -> f64 {
@@ -214,5 +229,43 @@ impl Fitter for RigidFitter<'_> {
             crate::MergeCost::AllPoints | crate::MergeCost::PerSide => all_points_cost(body),
             crate::MergeCost::Normalized => asfm_rigid::normalized_cost(body),
         }
+    }
+
+    /// Per point, the mean squared reprojection error under `body` over **every** sighting
+    /// in the body's frames, the ones its fit rejected included: a union that explains a side
+    /// by rejecting that side's sightings must pay for them (stage version 13; before, a
+    /// separate rule capped the rejected fraction at 10 %). A point the fit dropped is
+    /// triangulated afresh under the body's motion ([`crate::reassign::score_point`]), since
+    /// its stored position is stale. Sightings behind the camera count as missing; nothing
+    /// without cameras.
+    fn point_costs(&self, body: &RigidBody, points: &[PointIdx]) -> Vec<(PointIdx, f64)> {
+        let Some(cameras) = self.observations.cameras.as_deref() else {
+            return Vec::new();
+        };
+        points
+            .iter()
+            .filter_map(|&p| {
+                let k = body.points.binary_search(&p).ok()?;
+                if !body.inlier[k] {
+                    // The fit dropped the point and kept a stale position: triangulate it
+                    // under the body's motion instead (its scale back to a mean square).
+                    let s = crate::reassign::score_point(self.observations, cameras, body, p)?;
+                    let n = s.sightings as f64;
+                    return Some((p, s.rms_px.powi(2) * (2.0 * n - 3.0) / n));
+                }
+                let x = body.shape_in_body[k];
+                let (mut s, mut n) = (0.0, 0usize);
+                for (f, uv) in self.observations.tracks.track(p) {
+                    let (Some(pose), Some(cam)) = (body.pose_at(f), cameras.get(f)) else {
+                        continue;
+                    };
+                    if let Some(q) = cam.project(&(pose * x)) {
+                        s += (q[0] - uv[0]).powi(2) + (q[1] - uv[1]).powi(2);
+                        n += 1;
+                    }
+                }
+                (n > 0).then(|| (p, s / n as f64))
+            })
+            .collect()
     }
 }

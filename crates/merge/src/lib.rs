@@ -8,9 +8,10 @@
 //! **Implements** seed 001 "Combine segments" (eq. 11 and the text around it): four N × N
 //! adjacency matrices compare the bodies over their common frames ([`adjacency`]); for every
 //! segment the two closest in each matrix are tried by rigid-body optimization of the union
-//! (seed eq. 5, asfm-rigid called as a library); the pair is merged when the union's normalized
-//! cost is below γc = 200 % of the mean of the two segments' costs; the matrices are recomputed
-//! and this repeats until no pair merges.
+//! (seed eq. 5, asfm-rigid called as a library); the seed merges a pair when the union's
+//! normalized cost is below γc = 200 % of the mean of the two segments' costs (ours replaces
+//! the fixed 200 % by levels derived from the data, below); the matrices are recomputed and
+//! this repeats until no pair merges.
 //!
 //! **Our choices** where the seed is silent (docs/method/merge.md):
 //! - the four matrices: spread of the relative rotation (mean squared geodesic distance to its
@@ -25,9 +26,13 @@
 //!   again unless one side changes;
 //! - trials use a reduced-effort rigid parameter set ([`Params::trial_rigid`]); each union that
 //!   survives is refitted once with the full set ([`Params::rigid`]) at the end;
-//! - the compared cost ([`MergeCost`]) is asfm-rigid's normalized cost by default; two
-//!   experimental alternatives count the points the optimizer rejected (its inlier-only cost
-//!   can let a large segment swallow a small foreign one by rejecting its points);
+//! - the compared cost ([`MergeCost`]) is per side by default: the median over a side's
+//!   points of their mean squared reprojection error under the union, every sighting counted,
+//!   over the same under the side's own body. Each side's level is derived from its counts of
+//!   points, sightings and frames at significance α ([`level`]: the ratio expected of one
+//!   rigid body from the leverage the side's own fit had, plus the median's spread); a union
+//!   that fails the level but passes the seed's γc = 2 is refitted with full effort from each
+//!   side's motion before it is judged;
 //! - the union holding the main body is fitted with `fixed_in_world`;
 //! - segments the rigid stage could not solve take no part: their points are unlabeled.
 //!
@@ -70,19 +75,21 @@
 
 pub mod adjacency;
 pub mod fitter;
+pub mod level;
 mod process;
 pub mod reassign;
 
 pub use fitter::{Effort, Fitter};
 pub use process::merge_with;
 
-use asfm_types::{Merged, Observations, Progress, RaySpace, RigidBodies, Segmentation};
+use asfm_types::{Merged, Observations, Progress, PxLevel, RaySpace, RigidBodies, Segmentation};
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input (11: a dissolved component's point goes to
 /// a moving component that explains it before the fixed main body; 12: the dissolving test
-/// compares with the component's own residuals corrected for its motion's degrees of freedom).
-pub const STAGE_VERSION: u32 = 12;
+/// compares with the component's own residuals corrected for its motion's degrees of freedom;
+/// 13: the per-side test's level is derived from each side's counts, γc = "auto").
+pub const STAGE_VERSION: u32 = 13;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]
@@ -124,11 +131,12 @@ pub fn trial_rigid_default() -> RigidParams {
 #[serde(rename_all = "snake_case")]
 pub enum MergeCost {
     /// The default (stage version 6): each side must stay explained. With `c(X on S)` the
-    /// median over the points
-    /// S of body X's squared per-point reprojection RMS, the pair merges when both
-    /// `c(union on a) / c(a on a)` and `c(union on b) / c(b on b)` are below γc. The log's
-    /// `cost_a`, `cost_b` are `c(a on a)`, `c(b on b)`, `cost_union` the larger ratio and
-    /// `threshold` γc. Medians ignore a segment's own few foreign points; a small segment a
+    /// median over the points S of body X's per-point mean squared reprojection error (every
+    /// sighting in X's frames, stage version 13), the pair merges when both
+    /// `c(union on a) / c(a on a)` and `c(union on b) / c(b on b)` are below their levels
+    /// (derived per side under `gamma_c = "auto"`, [`level`]). The log's `cost_a`, `cost_b`
+    /// are `c(a on a)`, `c(b on b)`, `cost_union` and `threshold` the ratio and level of the
+    /// side closer to failing. Medians ignore a segment's own few foreign points; a small segment a
     /// wrong union rejects as outliers makes its own side's ratio large. Why the default: the
     /// seed's test compares the union with the mean of the two costs, so a side that is not
     /// rigid (a segment mixing two parts) raises its own threshold and merges anywhere; on
@@ -164,9 +172,14 @@ pub struct Input<'a> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
-    /// γc: a pair merges when the union's normalized cost is below γc × the mean of the two
-    /// costs. Unitless, > 0. Default 2.0 (seed 001: 200 %).
-    pub gamma_c: f64,
+    /// γc, the level of the cost ratio below which a pair merges: `"auto"` (default) or a
+    /// number > 0 (seed 001: 2.0, 200 %). With the default `per_side` cost, `"auto"` derives
+    /// each side's level from its counts of points, sightings and frames at significance
+    /// [`Params::merge_alpha`] ([`level`]); with the other costs it is the seed's 2.
+    pub gamma_c: PxLevel,
+    /// α of the derived per-side level: the chance that a side that truly moves with the
+    /// other fails the test, in (0, 1). Default 10⁻³.
+    pub merge_alpha: f64,
     /// How many closest components per adjacency matrix each component tries, ≥ 1. Default 2
     /// (seed 001).
     pub nearest_per_matrix: usize,
@@ -184,11 +197,6 @@ pub struct Params {
     /// The cost the test compares: `per_side` (default), the seed's `normalized`, or the
     /// experimental `all_points`; see [`MergeCost`].
     pub merge_cost: MergeCost,
-    /// A union is rejected, whatever its cost, when its fit rejects as outliers more than this
-    /// fraction of either side's own inliers, in [0, 1]. Default 0.1. Why: the rigid cost counts
-    /// inliers only, so a large segment fitted together with a small segment of another part
-    /// rejects the small one's points and still looks rigid.
-    pub max_rejected_fraction: f64,
     /// Two components are tried only when their closest points (over the sampled common
     /// frames) are at most this many point spacings apart (the spacing: the median distance
     /// of a point to its nearest neighbour in its own segment). Unitless, > 0; `inf` tries
@@ -201,17 +209,15 @@ pub struct Params {
     /// the question a trial asks is "does b move with a?", and a start at a's (or b's)
     /// motion answers it in a few iterations (docs/method/merge.md has the timings).
     pub warm_start: bool,
-    /// Rounds of point reassignment after merging ([`reassign`]): every point poorly explained
-    /// by its component moves to the component whose motion explains it clearly better, and
-    /// the changed components are refitted. 0 turns it off. Default 3.
+    /// Rounds of point reassignment after merging ([`reassign`]): every point that another
+    /// component's motion explains significantly better (at [`Params::merge_alpha`],
+    /// [`reassign::point_level`]) moves there, and the changed components are refitted. 0
+    /// turns it off. Default 3.
     pub reassign_rounds: usize,
-    /// A point is a candidate to move when its residual scale under its own component
-    /// ([`reassign::PointScore`]) is above this many times the component's median. Unitless,
-    /// > 0. Default 1.5.
+    /// The noise level of the dissolving test: a point is explained at the noise level when
+    /// its residual scale ([`reassign::PointScore`]) is at most this many times the median
+    /// scale over every component's own points. Unitless, > 0. Default 1.5.
     pub reassign_outlier_factor: f64,
-    /// ... and it moves when another component's is below this fraction of its own, in
-    /// (0, 1]. Default 0.6.
-    pub reassign_ratio: f64,
     /// Points with fewer sightings are never moved (their residual scale says too little),
     /// ≥ 2. Default 6.
     pub reassign_min_sightings: usize,
@@ -228,19 +234,18 @@ pub struct Params {
 impl Default for Params {
     fn default() -> Self {
         Self {
-            gamma_c: 2.0,
+            gamma_c: PxLevel::Auto,
+            merge_alpha: 1e-3,
             nearest_per_matrix: 2,
             min_common_frames: 3,
             distance_frames: 20,
             max_rounds: 100,
             refit_merged: true,
             merge_cost: MergeCost::PerSide,
-            max_rejected_fraction: 0.1,
             warm_start: true,
             max_gap_spacings: 4.0,
             reassign_rounds: 3,
             reassign_outlier_factor: 1.5,
-            reassign_ratio: 0.6,
             reassign_min_sightings: 6,
             reassign_min_coverage: 0.9,
             rigid: RigidParams::default(),
@@ -259,15 +264,6 @@ fn bad(field: &str, problem: String) -> Error {
 impl Params {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
-        if !(0.0..=1.0).contains(&self.max_rejected_fraction) {
-            return Err(bad(
-                "max_rejected_fraction",
-                format!(
-                    "must be a fraction in [0, 1], is {}",
-                    self.max_rejected_fraction
-                ),
-            ));
-        }
         if self.max_gap_spacings.is_nan() || self.max_gap_spacings <= 0.0 {
             return Err(bad(
                 "max_gap_spacings",
@@ -286,13 +282,12 @@ impl Params {
                 ),
             ));
         }
-        for (field, v) in [
-            ("reassign_ratio", self.reassign_ratio),
-            ("reassign_min_coverage", self.reassign_min_coverage),
-        ] {
-            if !(v > 0.0 && v <= 1.0) {
-                return Err(bad(field, format!("must be in (0, 1], is {v}")));
-            }
+        let v = self.reassign_min_coverage;
+        if !(v > 0.0 && v <= 1.0) {
+            return Err(bad(
+                "reassign_min_coverage",
+                format!("must be in (0, 1], is {v}"),
+            ));
         }
         if self.reassign_min_sightings < 2 {
             return Err(bad(
@@ -300,10 +295,13 @@ impl Params {
                 format!("must be at least 2, is {}", self.reassign_min_sightings),
             ));
         }
-        if !(self.gamma_c.is_finite() && self.gamma_c > 0.0) {
+        if let Some(problem) = self.gamma_c.problem() {
+            return Err(bad("gamma_c", problem));
+        }
+        if !(self.merge_alpha > 0.0 && self.merge_alpha < 1.0) {
             return Err(bad(
-                "gamma_c",
-                format!("must be a positive finite ratio, is {}", self.gamma_c),
+                "merge_alpha",
+                format!("must be in (0, 1), is {}", self.merge_alpha),
             ));
         }
         #[cfg(feature = "rigid")]
@@ -389,7 +387,7 @@ mod tests {
     #[test]
     fn validate_names_the_bad_field() {
         let p = Params {
-            gamma_c: -1.0,
+            gamma_c: PxLevel::Px(-1.0),
             ..Params::default()
         };
         let e = p.validate().unwrap_err().to_string();

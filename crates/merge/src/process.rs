@@ -3,9 +3,11 @@
 
 use crate::adjacency::{MATRIX_NAMES, adjacency, point_spacing};
 use crate::fitter::{Effort, Fitter};
+use crate::level::{Level, SideCounts, derived_level};
 use crate::{Error, MergeCost, Params};
 use asfm_types::{
-    MergeDecision, MergeTrial, Merged, PointIdx, Progress, RigidBodies, RigidBody, Segmentation,
+    MergeDecision, MergeTrial, Merged, PointIdx, Progress, PxLevel, RigidBodies, RigidBody,
+    Segmentation,
 };
 use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
@@ -33,54 +35,10 @@ struct TrialResult {
     body: Result<RigidBody, String>,
     cost_union: f64,
     threshold: f64,
-    /// The larger of the two sides' fractions of points the union rejected as outliers.
-    rejected_fraction: f64,
-}
-
-/// The fraction of a side's own inlier evidence that the union `body` throws away: with known
-/// tracks, the side's inlier sightings that the union rejects (a dropped point loses all of
-/// them); otherwise the side's inlier points that the union holds as outliers. The rigid
-/// optimizer rejects single sightings, so counting points alone lets a union that explains a
-/// moving side by discarding its sightings look rigid.
-fn rejected_fraction(body: &RigidBody, side: &Component, fitter: &dyn Fitter) -> f64 {
-    let own_inliers: Vec<usize> = side
-        .body
-        .points
-        .iter()
-        .zip(&side.body.inlier)
-        .filter(|(_, inlier)| **inlier)
-        .map(|(p, _)| *p)
-        .collect();
-    if own_inliers.is_empty() {
-        return 0.0;
-    }
-    let rejected_by =
-        |b: &RigidBody, p: usize| b.rejected_sightings.iter().filter(|s| s.1 == p).count();
-    let (mut lost, mut total) = (0usize, 0usize);
-    for &p in &own_inliers {
-        let Some(n) = fitter.sighting_count(p) else {
-            let dropped = match body.points.binary_search(&p) {
-                Ok(k) => !body.inlier[k],
-                Err(_) => true,
-            };
-            lost += dropped as usize;
-            total += 1;
-            continue;
-        };
-        let own_rejected = rejected_by(&side.body, p);
-        let kept_alone = n.saturating_sub(own_rejected);
-        total += kept_alone;
-        let union_lost = match body.points.binary_search(&p) {
-            Ok(k) if body.inlier[k] => rejected_by(body, p).saturating_sub(own_rejected),
-            _ => kept_alone,
-        };
-        lost += union_lost.min(kept_alone);
-    }
-    if total == 0 {
-        0.0
-    } else {
-        lost as f64 / total as f64
-    }
+    /// The order of acceptance, lowest first: the larger of the two sides' ratios over the
+    /// ratio expected for one rigid body (the estimated excess, not its significance: a small
+    /// side's wide level must not put its pair first).
+    rank: f64,
 }
 
 fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
@@ -88,6 +46,73 @@ fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
     v.sort_unstable();
     v.dedup();
     v
+}
+
+/// Seed 001's γc (200 %), the level of the `normalized` and `all_points` costs under `auto`.
+const SEED_GAMMA_C: f64 = 2.0;
+
+/// The counts of a component's own fit that its derived level needs: the points of its
+/// median (those its body holds with a finite RMS), their sightings and the body's frames;
+/// `None` when the fitter does not know the tracks.
+fn side_counts(c: &Component, fitter: &dyn Fitter) -> Option<SideCounts> {
+    let (mut points, mut sightings) = (0, 0);
+    for &p in &c.points {
+        if let Ok(i) = c.body.points.binary_search(&p)
+            && c.body.point_rms_px[i].is_finite()
+        {
+            points += 1;
+            sightings += fitter.sighting_count(p)?;
+        }
+    }
+    Some(SideCounts {
+        points,
+        sightings,
+        frames: c.body.frames.len(),
+        fixed: c.fixed,
+    })
+}
+
+/// The test of one union: `(cost_union, threshold, rank)` as logged (the deciding side's
+/// ratio and level under `per_side`, the union's cost and γc × the sides' mean otherwise) and
+/// the acceptance order; NaN when the fit failed.
+fn judge(
+    body: &Result<RigidBody, String>,
+    ca: &Component,
+    cb: &Component,
+    params: &Params,
+    fitter: &dyn Fitter,
+) -> (f64, f64, f64) {
+    match (body, params.merge_cost) {
+        (Err(_), _) => (f64::NAN, f64::NAN, f64::NAN),
+        (Ok(u), MergeCost::PerSide) => {
+            let side = |c: &Component, other: &Component| {
+                let ratio = fitter.side_cost(u, &c.points) / c.cost.max(f64::MIN_POSITIVE);
+                let counts = (side_counts(c, fitter), side_counts(other, fitter));
+                let level = match (params.gamma_c, counts) {
+                    (PxLevel::Px(g), _) => Level::given(g),
+                    (PxLevel::Auto, (Some(cs), Some(os))) => {
+                        derived_level(&cs, &os, params.merge_alpha)
+                    }
+                    _ => Level::given(SEED_GAMMA_C),
+                };
+                (ratio, level)
+            };
+            // The side that fails most clearly decides (ratio over its level).
+            let (sa, sb) = (side(ca, cb), side(cb, ca));
+            let rank = (sa.0 / sa.1.expected).max(sb.0 / sb.1.expected);
+            let (ratio, level) = if sa.0 / sa.1.level >= sb.0 / sb.1.level {
+                sa
+            } else {
+                sb
+            };
+            (ratio, level.level, rank)
+        }
+        (Ok(u), _) => {
+            let cost = fitter.normalized_cost(u);
+            let threshold = params.gamma_c.or(SEED_GAMMA_C) * 0.5 * (ca.cost + cb.cost);
+            (cost, threshold, cost / threshold)
+        }
+    }
 }
 
 /// The cost of a component's own body in the merge test.
@@ -227,7 +252,7 @@ pub fn merge_with(
                 let (ca, cb) = (&comps[a], &comps[b]);
                 let pts = union_sorted(&ca.points, &cb.points);
                 let starts = [&ca.body, &cb.body];
-                let body = fitter.fit_from(
+                let mut body = fitter.fit_from(
                     a,
                     &pts,
                     ca.fixed || cb.fixed,
@@ -235,22 +260,38 @@ pub fn merge_with(
                     Effort::Trial,
                     &asfm_types::NoProgress,
                 );
-                let (cost_union, threshold) = match (&body, params.merge_cost) {
-                    (Err(_), _) => (f64::NAN, f64::NAN),
-                    (Ok(u), MergeCost::PerSide) => {
-                        let ratio = |c: &Component| {
-                            fitter.side_cost(u, &c.points) / c.cost.max(f64::MIN_POSITIVE)
-                        };
-                        (ratio(ca).max(ratio(cb)), params.gamma_c)
+                let mut decision = judge(&body, ca, cb, params, fitter);
+                // A trial is a partly converged fit from the better-looking of two starts;
+                // its leftover error is a fixed number of pixels², which the derived level
+                // (a few per cent at low noise) can mistake for motion. A union that fails
+                // the derived level but passes the seed's γc is refitted with full effort
+                // from each side's own motion in turn, and judged by the better refit.
+                if params.gamma_c == PxLevel::Auto
+                    && params.merge_cost == MergeCost::PerSide
+                    && decision.0 >= decision.1
+                    && decision.0 < SEED_GAMMA_C
+                    && body.is_ok()
+                {
+                    for start in [&ca.body, &cb.body] {
+                        let refit = fitter.fit_from(
+                            a,
+                            &pts,
+                            ca.fixed || cb.fixed,
+                            &[start],
+                            Effort::Final,
+                            &asfm_types::NoProgress,
+                        );
+                        if refit.is_err() {
+                            continue;
+                        }
+                        let judged = judge(&refit, ca, cb, params, fitter);
+                        if judged.0 / judged.1 < decision.0 / decision.1 {
+                            decision = judged;
+                            body = refit;
+                        }
                     }
-                    (Ok(u), _) => (
-                        fitter.normalized_cost(u),
-                        params.gamma_c * 0.5 * (ca.cost + cb.cost),
-                    ),
-                };
-                let rejected_fraction = body.as_ref().map_or(1.0, |u| {
-                    rejected_fraction(u, ca, fitter).max(rejected_fraction(u, cb, fitter))
-                });
+                }
+                let (cost_union, threshold, rank) = decision;
                 progress.advance(1);
                 TrialResult {
                     a,
@@ -259,7 +300,7 @@ pub fn merge_with(
                     body,
                     cost_union,
                     threshold,
-                    rejected_fraction,
+                    rank,
                 }
             })
             .collect();
@@ -268,17 +309,10 @@ pub fn merge_with(
         let mut passed: Vec<usize> = (0..results.len())
             .filter(|&i| {
                 let r = &results[i];
-                r.body.is_ok()
-                    && r.cost_union.is_finite()
-                    && r.cost_union < r.threshold
-                    && r.rejected_fraction <= params.max_rejected_fraction
+                r.body.is_ok() && r.cost_union.is_finite() && r.cost_union < r.threshold
             })
             .collect();
-        passed.sort_by(|&i, &j| {
-            let ri = results[i].cost_union / results[i].threshold;
-            let rj = results[j].cost_union / results[j].threshold;
-            ri.total_cmp(&rj).then(i.cmp(&j))
-        });
+        passed.sort_by(|&i, &j| results[i].rank.total_cmp(&results[j].rank).then(i.cmp(&j)));
         let mut busy = vec![false; comps.len()];
         let mut accepted = vec![false; results.len()];
         for &i in &passed {
@@ -433,13 +467,9 @@ fn median(v: &mut [f64]) -> f64 {
 /// The fewest points a component keeps when single points move out of it.
 const MIN_COMPONENT_POINTS: usize = 4;
 
-/// A component is dissolved when other components explain at least this share of its points.
+/// A component is dissolved when other components explain at least this share of the points
+/// it explains itself at the noise level.
 const DISSOLVE_EXPLAINED_SHARE: f64 = 0.9;
-
-/// ... each at the noise level and within this factor of its own component's score. Why the
-/// second condition: on the fly-by the fixed main body explains the slowly turning arm base's
-/// points at about 1.6 × their own score, which is still near the noise level.
-const DISSOLVE_OWN_RATIO: f64 = 1.25;
 
 /// Moves poorly explained points to the component whose motion explains them clearly better
 /// ([`crate::reassign`]) and refits the changed components with the full parameters, for up
@@ -475,7 +505,10 @@ fn reassign_points(
         // component's own median would hide a segment that mixes two parts evenly.
         let mut scales: Vec<f64> = own.iter().flatten().map(|s| s.rms_px).collect();
         let noise_px = median(&mut scales);
-        let medians = vec![noise_px; comps.len()];
+        let inflation: Vec<f64> = comps
+            .iter()
+            .map(|c| motion_dof_inflation(&c.body))
+            .collect();
         // A moving component other components explain almost entirely (at the noise level,
         // and about as well as its own) is dissolved into them first: the smallest such one
         // per round, so two halves of one part do not swap their points.
@@ -515,19 +548,16 @@ fn reassign_points(
             .map(|(&(ci, p), own)| {
                 progress.advance(1);
                 let own = (*own)?;
-                if own.rms_px <= params.reassign_outlier_factor * medians[ci] {
-                    return None;
-                }
                 let others: Vec<(usize, crate::reassign::PointScore)> = (0..comps.len())
                     .filter(|&cj| cj != ci)
                     .filter_map(|cj| fitter.score_point(&comps[cj].body, p).map(|s| (cj, s)))
                     .collect();
                 let to = crate::reassign::best_move(
-                    Some(own),
-                    medians[ci],
+                    own.rms_px * inflation[ci],
+                    own.sightings,
+                    noise_px,
                     &others,
-                    params.reassign_outlier_factor,
-                    params.reassign_ratio,
+                    params.merge_alpha,
                     params.reassign_min_coverage,
                 )?;
                 let rms_to_px = others.iter().find(|(c, _)| *c == to)?.1.rms_px;
@@ -629,6 +659,17 @@ fn refit_changed(
     true
 }
 
+/// [`motion_dof_inflation`] of a component's body; 1 for the main body, which is fixed in the
+/// world and fits no motion (stage version 13; before, its residuals were inflated as if it
+/// had fitted one).
+fn component_inflation(c: &Component) -> f64 {
+    if c.fixed {
+        1.0
+    } else {
+        motion_dof_inflation(&c.body)
+    }
+}
+
 /// How much a moving body's own residuals are deflated by fitting its motion: its 2 S pixel
 /// residuals of S sightings spend 6 per frame on the motion, so their RMS is about
 /// `sqrt((2S − 6F) / 2S)` of the noise. A small component (a few points at a joint) fits
@@ -652,12 +693,22 @@ fn motion_dof_inflation(body: &RigidBody) -> f64 {
     (pixel_residuals as f64 / (pixel_residuals - motion) as f64).sqrt()
 }
 
-/// The smallest moving component for which other components explain at least
-/// [`DISSOLVE_EXPLAINED_SHARE`] of its points at the noise level (`outlier_factor` ×
-/// `noise_px`) and within [`DISSOLVE_OWN_RATIO`] of its own score (corrected by
-/// [`motion_dof_inflation`]), with the moves that dissolve it (every point to its best other component, a moving one before the fixed main body when
-/// a moving one explains it; a point no other component covers is left unlabeled);
-/// `None` when there is none.
+/// The smallest moving component that other components explain as well as it explains
+/// itself, with the moves that dissolve it; `None` when there is none. Two conditions:
+/// - of the points its own motion scores at the noise level (`outlier_factor` × `noise_px`),
+///   at least [`DISSOLVE_EXPLAINED_SHARE`] have another component that covers them and
+///   scores them at the noise level too (a track no motion explains says nothing about where
+///   it belongs);
+/// - the median over its points of `q = (best other score / own score)²` (the own score
+///   corrected by [`motion_dof_inflation`], so `q ≈ 1` when the point truly moves with the
+///   other component) is below the level [`dissolve_level`] at significance
+///   [`Params::merge_alpha`]. A part that moves differently adds a fixed excess to the other
+///   components' scores, so a ratio level set once (1.25 in rms until stage version 13) let
+///   the fixed main body swallow the slowly turning arm base once σ was 2 px.
+///
+/// Every point goes to its best other component, a moving one before the fixed main body when
+/// the moving one scores it at the noise level and within the per-point level
+/// [`crate::reassign::point_level`]; a point no other component covers is left unlabeled.
 fn redundant_component(
     comps: &[Component],
     candidates: &[(usize, PointIdx)],
@@ -671,6 +722,8 @@ fn redundant_component(
         .filter(|&i| !comps[i].fixed && comps.len() > 1)
         .collect();
     order.sort_by_key(|&i| (comps[i].points.len(), i));
+    let at_noise =
+        |s: &crate::reassign::PointScore| s.rms_px <= params.reassign_outlier_factor * noise_px;
     for ci in order {
         let members: Vec<(PointIdx, Option<crate::reassign::PointScore>)> = candidates
             .iter()
@@ -678,8 +731,13 @@ fn redundant_component(
             .filter(|((c, _), _)| *c == ci)
             .map(|((_, p), s)| (*p, *s))
             .collect();
-        let own_inflation = motion_dof_inflation(&comps[ci].body);
-        let options: Vec<Option<(asfm_types::Reassignment, bool)>> = members
+        if members.is_empty() {
+            continue;
+        }
+        let own_inflation = component_inflation(&comps[ci]);
+        // Per point: the move, whether another component explains it at the noise level,
+        // whether its own does, and q.
+        let options: Vec<Option<(asfm_types::Reassignment, bool, bool, f64)>> = members
             .par_iter()
             .map(|&(p, own_score)| {
                 let scores: Vec<(usize, crate::reassign::PointScore)> = (0..comps.len())
@@ -688,10 +746,6 @@ fn redundant_component(
                     .filter(|(_, s)| s.coverage >= params.reassign_min_coverage)
                     .collect();
                 let own_rms = own_score.map_or(f64::INFINITY, |s| s.rms_px) * own_inflation;
-                let explains = |s: &crate::reassign::PointScore| {
-                    s.rms_px <= params.reassign_outlier_factor * noise_px
-                        && s.rms_px <= DISSOLVE_OWN_RATIO * own_rms
-                };
                 let lowest = |moving_only: bool| {
                     scores
                         .iter()
@@ -703,10 +757,19 @@ fn redundant_component(
                 // its part's hinge) as well as that point's own part does; the point comes
                 // from a moving component, so a moving component that explains it keeps it.
                 let (to, best) = match (lowest(false)?, lowest(true)) {
-                    (best, Some(moving)) if comps[best.0].fixed && explains(&moving.1) => moving,
+                    (best, Some(moving))
+                        if comps[best.0].fixed
+                            && at_noise(&moving.1)
+                            && (moving.1.rms_px / own_rms).powi(2)
+                                <= crate::reassign::point_level(
+                                    moving.1.sightings,
+                                    params.merge_alpha,
+                                ) =>
+                    {
+                        moving
+                    }
                     (best, _) => best,
                 };
-                let explained = explains(&best);
                 Some((
                     asfm_types::Reassignment {
                         round: round as u32,
@@ -716,19 +779,77 @@ fn redundant_component(
                         rms_from_px: own_rms,
                         rms_to_px: best.rms_px,
                     },
-                    explained,
+                    at_noise(&best),
+                    own_rms <= params.reassign_outlier_factor * noise_px,
+                    (best.rms_px / own_rms).powi(2),
                 ))
             })
             .collect();
-        let explained = options.iter().flatten().filter(|(_, ok)| *ok).count();
-        if !members.is_empty()
-            && explained as f64 >= DISSOLVE_EXPLAINED_SHARE * members.len() as f64
-        {
+        // Of the points its own motion explains at the noise level (a track it does not
+        // explain says nothing about where it belongs), the others must explain nearly all.
+        let own_explained = members
+            .iter()
+            .zip(&options)
+            .filter(|((_, own), option)| match option {
+                Some(o) => o.2,
+                None => own.is_some_and(|s| {
+                    s.rms_px * own_inflation <= params.reassign_outlier_factor * noise_px
+                }),
+            })
+            .count();
+        if own_explained == 0 {
+            // Its own motion explains none of its points (a body of a few points whose fit
+            // has no freedom left, or tracks no motion explains): it is no part. Each point
+            // another component explains at the noise level goes there, the rest are left
+            // unlabeled.
+            return Some((
+                ci,
+                options
+                    .into_iter()
+                    .flatten()
+                    .filter(|o| o.1)
+                    .map(|o| o.0)
+                    .collect(),
+            ));
+        }
+        let explained = options.iter().flatten().filter(|o| o.1 && o.2).count();
+        if (explained as f64) < DISSOLVE_EXPLAINED_SHARE * own_explained as f64 {
+            continue;
+        }
+        // Points without another component's score count as not explained (q = ∞).
+        let mut q: Vec<f64> = options
+            .iter()
+            .map(|o| o.as_ref().map_or(f64::INFINITY, |o| o.3))
+            .collect();
+        let mut sightings: Vec<f64> = members
+            .iter()
+            .filter_map(|(_, s)| s.map(|s| s.sightings as f64))
+            .collect();
+        let typical = if sightings.is_empty() {
+            0.0
+        } else {
+            median(&mut sightings)
+        };
+        if median(&mut q) <= dissolve_level(members.len(), typical, params.merge_alpha) {
             // The few points no other component takes are left unlabeled.
-            return Some((ci, options.into_iter().flatten().map(|(m, _)| m).collect()));
+            return Some((ci, options.into_iter().flatten().map(|o| o.0).collect()));
         }
     }
     None
+}
+
+/// The level of the dissolving test's median `q` over a component's `points` points seen
+/// `sightings` times each (typically): each `q` is a ratio of two residual scales with
+/// `k = 2 n − 3` degrees of freedom each, so `ln q` has a variance of about `4 / k`, and the
+/// median of `N` of them a standard deviation of about `1.2533 √(4 / k) / √N`; the level is
+/// `exp(z_α` times that`)`. +∞ without the counts (nothing to test with).
+fn dissolve_level(points: usize, sightings: f64, alpha: f64) -> f64 {
+    let dof = 2.0 * sightings - 3.0;
+    if points == 0 || dof <= 0.0 {
+        return f64::INFINITY;
+    }
+    let spread = crate::level::MEDIAN_SPREAD * (4.0 / dof).sqrt() / (points as f64).sqrt();
+    (asfm_types::stats::normal_quantile_upper(alpha) * spread).exp()
 }
 
 #[cfg(test)]

@@ -102,26 +102,54 @@ pub fn score_point(
     })
 }
 
-/// The decision rule for one point, given its score under its own component and under the
-/// others (`(component, score)`): the component it should move to, if any.
+/// The level of one point's `q = (own score / other score)²` for a point seen `sightings`
+/// times: two residual scales with `k = 2 n − 3` degrees of freedom each make `ln q` about
+/// normal with variance `4 / k`, so under "the other explains it no better" `q` exceeds
+/// `exp(z_α √(4 / k))` with probability α. +∞ for a point seen fewer than twice.
+pub fn point_level(sightings: usize, alpha: f64) -> f64 {
+    let dof = 2.0 * sightings as f64 - 3.0;
+    if dof <= 0.0 {
+        return f64::INFINITY;
+    }
+    (asfm_types::stats::normal_quantile_upper(alpha) * (4.0 / dof).sqrt()).exp()
+}
+
+/// The decision rule for one point, given its score under its own component (`own_rms_px`,
+/// already corrected for the own fit's motion degrees of freedom; +∞ when it has none), the
+/// noise level `noise_px` (the median score) and its scores under the others
+/// (`(component, score)`): the component it should move to, if any. It moves to the
+/// best-scoring other component that covers at least `min_coverage` of its sightings when
+/// that one explains it significantly better, `(own / other)²` above [`point_level`] at
+/// significance `alpha`, or when its own component fails to explain it at the noise level
+/// and the other does: `k s² / σ² > χ²_k(α)` for own, `≤` for the other, `k = 2 n − 3`
+/// (stage version 13; before, fixed factors: own above 1.5 × the noise level and the other
+/// below 0.6 × own).
 pub fn best_move(
-    own: Option<PointScore>,
-    own_median_rms_px: f64,
+    own_rms_px: f64,
+    sightings: usize,
+    noise_px: f64,
     others: &[(usize, PointScore)],
-    outlier_factor: f64,
-    ratio: f64,
+    alpha: f64,
     min_coverage: f64,
 ) -> Option<usize> {
-    let own_rms = own.map_or(f64::INFINITY, |s| s.rms_px);
-    if own_rms.is_finite() && own_rms <= outlier_factor * own_median_rms_px {
-        return None;
-    }
-    others
+    let best = others
         .iter()
         .filter(|(_, s)| s.coverage >= min_coverage && s.rms_px.is_finite())
-        .min_by(|x, y| x.1.rms_px.total_cmp(&y.1.rms_px).then(x.0.cmp(&y.0)))
-        .filter(|(_, s)| s.rms_px < ratio * own_rms)
-        .map(|(c, _)| *c)
+        .min_by(|x, y| x.1.rms_px.total_cmp(&y.1.rms_px).then(x.0.cmp(&y.0)))?;
+    if !own_rms_px.is_finite() {
+        return Some(best.0);
+    }
+    if best.1.rms_px >= own_rms_px {
+        return None;
+    }
+    let better = (own_rms_px / best.1.rms_px).powi(2) > point_level(sightings, alpha);
+    let dof = (2 * sightings).saturating_sub(3);
+    let explained = |rms: f64| {
+        dof > 0
+            && noise_px > 0.0
+            && dof as f64 * (rms / noise_px).powi(2) <= asfm_types::stats::chi2_quantile(dof, alpha)
+    };
+    (better || (!explained(own_rms_px) && explained(best.1.rms_px))).then_some(best.0)
 }
 
 #[cfg(test)]
@@ -138,8 +166,9 @@ mod tests {
 
     #[test]
     fn a_well_explained_point_stays() {
+        // 20 sightings: the level is exp(3.09 √(4/37)) = 2.76 in q, 1.66 in rms.
         assert_eq!(
-            best_move(Some(score(0.8)), 0.5, &[(1, score(0.1))], 3.0, 0.5, 0.9),
+            best_move(0.55, 20, 0.5, &[(1, score(0.45))], 1e-3, 0.9),
             None
         );
     }
@@ -147,14 +176,14 @@ mod tests {
     #[test]
     fn a_poorly_explained_point_moves_to_the_clearly_better_body() {
         let others = [(1, score(3.0)), (2, score(0.6)), (3, score(0.6))];
+        assert_eq!(best_move(4.0, 20, 0.5, &others, 1e-3, 0.9), Some(2));
+        // Not clearly better, and neither explains it at the noise level: stays.
+        assert_eq!(best_move(4.0, 20, 0.5, &[(1, score(2.5))], 1e-3, 0.9), None);
+        // Own fails at the noise level, the other explains it: moves, even when the ratio
+        // alone is not significant (a short track: q = 3.7 against a level of 3.9).
         assert_eq!(
-            best_move(Some(score(4.0)), 0.5, &others, 3.0, 0.5, 0.9),
-            Some(2)
-        );
-        // Not clearly better: stays.
-        assert_eq!(
-            best_move(Some(score(4.0)), 0.5, &[(1, score(2.5))], 3.0, 0.5, 0.9),
-            None
+            best_move(1.1, 12, 0.5, &[(1, score(0.57))], 1e-3, 0.9),
+            Some(1)
         );
         // Better, but seen by that body in too few of its frames: stays.
         let thin = PointScore {
@@ -162,9 +191,18 @@ mod tests {
             coverage: 0.5,
             sightings: 10,
         };
+        assert_eq!(best_move(4.0, 20, 0.5, &[(1, thin)], 1e-3, 0.9), None);
+        // A point its own component cannot score goes to the best one that covers it.
         assert_eq!(
-            best_move(Some(score(4.0)), 0.5, &[(1, thin)], 3.0, 0.5, 0.9),
-            None
+            best_move(f64::INFINITY, 20, 0.5, &others, 1e-3, 0.9),
+            Some(2)
         );
+    }
+
+    #[test]
+    fn the_point_level_narrows_with_sightings() {
+        assert!(point_level(100, 1e-3) < point_level(10, 1e-3));
+        assert!(point_level(1, 1e-3).is_infinite());
+        assert!((point_level(20, 1e-3) - 2.76).abs() < 0.01);
     }
 }

@@ -36,9 +36,9 @@
 //! alike. A segment's subspace is fitted to its members' observed entries by alternating
 //! least squares (the unobserved entries imputed from the current fit).
 
-use crate::refine::{chi2_median_ratio, chi2_quantile};
 use crate::spectral::{dense_symmetric_eigen, kmeans_labels, smallest_eigen};
 use crate::{Error, Params, SegmentCount, graph::Graph};
+use asfm_types::stats::{chi2_median_ratio, chi2_quantile};
 use asfm_types::{Observations, Segmentation};
 use faer::Mat;
 use rayon::prelude::*;

@@ -101,6 +101,20 @@ impl Artifact for Merged {
             "merge trials: {}, merges: {merged}",
             self.log.len()
         ));
+        lines.extend(self.log.iter().map(|t| {
+            format!(
+                "  round {} {:?} + {:?} ({}): cost {:.3} / {:.3}, union {:.3}, threshold {:.3}: {:?}",
+                t.round,
+                t.segments_a,
+                t.segments_b,
+                t.nominated_by,
+                t.cost_a,
+                t.cost_b,
+                t.cost_union,
+                t.threshold,
+                t.decision
+            )
+        }));
         lines
     }
 }

@@ -49,6 +49,7 @@ pub mod rayspace;
 pub mod rigid;
 pub mod screen;
 pub mod segmentation;
+pub mod stats;
 pub mod truth;
 
 pub use chain::{ChainEdge, KinematicChain, MergeDecision, MergeTrial, Merged, Reassignment};
