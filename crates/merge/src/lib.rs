@@ -177,6 +177,12 @@ pub struct Params {
     /// each side's level from its counts of points, sightings and frames at significance
     /// [`Params::merge_alpha`] ([`level`]); with the other costs it is the seed's 2.
     pub gamma_c: PxLevel,
+    /// A union that fails the derived level with a cost ratio below this is refitted with the
+    /// full rigid parameters, once from each side's motion, before it is judged (the trial
+    /// is a partly converged fit and can stop in a wrong minimum). Above it a trial's failure
+    /// is taken as final. A bound on work, not a test: > 1. Default 4 (docs/method/merge.md
+    /// has its measured sensitivity).
+    pub refit_below: f64,
     /// α of the derived per-side level: the chance that a side that truly moves with the
     /// other fails the test, in (0, 1). Default 10⁻³.
     pub merge_alpha: f64,
@@ -236,6 +242,7 @@ impl Default for Params {
         Self {
             gamma_c: PxLevel::Auto,
             merge_alpha: 1e-3,
+            refit_below: 4.0,
             nearest_per_matrix: 2,
             min_common_frames: 3,
             distance_frames: 20,
@@ -297,6 +304,12 @@ impl Params {
         }
         if let Some(problem) = self.gamma_c.problem() {
             return Err(bad("gamma_c", problem));
+        }
+        if !(self.refit_below > 1.0) {
+            return Err(bad(
+                "refit_below",
+                format!("must be a ratio > 1, is {}", self.refit_below),
+            ));
         }
         if !(self.merge_alpha > 0.0 && self.merge_alpha < 1.0) {
             return Err(bad(

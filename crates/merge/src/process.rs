@@ -263,13 +263,14 @@ pub fn merge_with(
                 let mut decision = judge(&body, ca, cb, params, fitter);
                 // A trial is a partly converged fit from the better-looking of two starts;
                 // its leftover error is a fixed number of pixels², which the derived level
-                // (a few per cent at low noise) can mistake for motion. A union that fails
-                // the derived level but passes the seed's γc is refitted with full effort
-                // from each side's own motion in turn, and judged by the better refit.
+                // (a few per cent at low noise) can mistake for motion, and from a poor start
+                // it can stop in a wrong minimum. A union that fails the derived level with
+                // a ratio below `refit_below` is refitted with full effort from each side's
+                // own motion in turn, and judged by the better refit.
                 if params.gamma_c == PxLevel::Auto
                     && params.merge_cost == MergeCost::PerSide
                     && decision.0 >= decision.1
-                    && decision.0 < SEED_GAMMA_C
+                    && decision.0 < params.refit_below
                     && body.is_ok()
                 {
                     for start in [&ca.body, &cb.body] {
