@@ -305,7 +305,7 @@ impl Params {
         if let Some(problem) = self.gamma_c.problem() {
             return Err(bad("gamma_c", problem));
         }
-        if !(self.refit_below > 1.0) {
+        if self.refit_below.is_nan() || self.refit_below <= 1.0 {
             return Err(bad(
                 "refit_below",
                 format!("must be a ratio > 1, is {}", self.refit_below),
