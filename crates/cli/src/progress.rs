@@ -4,17 +4,34 @@ use asfm_pipeline::{Reporter, StageName, StageOutcome};
 use asfm_types::Progress;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::sync::Mutex;
+use std::time::Instant;
 
-/// One bar at a time: stages report units of work one after another.
+/// One bar at a time: stages report units of work one after another. Each phase's wall time
+/// (from its `start` to its `finish` or the next `start`) is logged at `-vv` (debug), so a
+/// run's profile by phase is `asfm run -vv` (docs/method/merge.md uses it).
 pub struct Bars {
     bar: Mutex<Option<ProgressBar>>,
+    phase: Mutex<Option<(String, Instant)>>,
     quiet: bool,
+}
+
+impl Bars {
+    /// Logs the running phase's time and starts `next` (none: ends it).
+    fn phase(&self, next: Option<&str>) {
+        if let Ok(mut slot) = self.phase.lock() {
+            if let Some((name, t0)) = slot.take() {
+                tracing::debug!("phase {name}: {:.3} s", t0.elapsed().as_secs_f64());
+            }
+            *slot = next.map(|n| (n.to_string(), Instant::now()));
+        }
+    }
 }
 
 impl Bars {
     pub fn new(quiet: bool) -> Self {
         Self {
             bar: Mutex::new(None),
+            phase: Mutex::new(None),
             quiet,
         }
     }
@@ -22,6 +39,7 @@ impl Bars {
 
 impl Progress for Bars {
     fn start(&self, what: &str, total: u64) {
+        self.phase(Some(what));
         if self.quiet {
             return;
         }
@@ -53,6 +71,7 @@ impl Progress for Bars {
         }
     }
     fn finish(&self) {
+        self.phase(None);
         if let Ok(mut slot) = self.bar.lock()
             && let Some(b) = slot.take()
         {

@@ -182,6 +182,7 @@ fn every_artifact_kind_round_trips() {
             cost_union: 9.0,
             threshold: 3.0,
             decision: MergeDecision::Rejected,
+            basis: asfm_types::TrialBasis::Probe,
         }],
         reassigned: vec![Reassignment {
             round: 0,

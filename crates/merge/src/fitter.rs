@@ -14,6 +14,10 @@ pub enum Effort {
     Trial,
     /// The final refit of a merged component ([`crate::Params::rigid`]).
     Final,
+    /// The first round of a trial only ([`crate::Params::trial_rigid`] with one round).
+    Probe,
+    /// The rest of a trial after its probe (the trial's rounds less one).
+    Rest,
 }
 
 /// A rigid-body optimizer over the stage's observations.
@@ -75,24 +79,45 @@ pub trait Fitter: Sync {
             .collect()
     }
 
+    /// [`Fitter::point_costs`] of points `body` may not hold: a point the body holds is
+    /// scored as there; any other is triangulated as a point fixed in the body
+    /// ([`Fitter::score_point`], its residual scale back to a mean square per sighting), so
+    /// the body's motion is judged on another component's tracks. Finite values only, in the
+    /// order of `points`.
+    fn transfer_costs(&self, body: &RigidBody, points: &[PointIdx]) -> Vec<(PointIdx, f64)> {
+        let (held, other): (Vec<PointIdx>, Vec<PointIdx>) = points
+            .iter()
+            .partition(|p| body.points.binary_search(p).is_ok());
+        let mut out = self.point_costs(body, &held);
+        out.extend(other.into_iter().filter_map(|p| {
+            let s = self.score_point(body, p)?;
+            let n = s.sightings as f64;
+            let c = s.rms_px.powi(2) * (2.0 * n - 3.0) / n;
+            c.is_finite().then_some((p, c))
+        }));
+        out
+    }
+
     /// How well `body` explains the subset `points` of its points: the median of
     /// [`Fitter::point_costs`]; +∞ when there is none.
     fn side_cost(&self, body: &RigidBody, points: &[PointIdx]) -> f64 {
-        let mut v: Vec<f64> = self
-            .point_costs(body, points)
-            .into_iter()
-            .map(|(_, c)| c)
-            .collect();
-        if v.is_empty() {
-            return f64::INFINITY;
-        }
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        }
+        median_cost(self.point_costs(body, points))
+    }
+}
+
+/// The median of per-point costs (the mean of the middle two for an even count); +∞ when
+/// there is none.
+pub fn median_cost(costs: Vec<(PointIdx, f64)>) -> f64 {
+    let mut v: Vec<f64> = costs.into_iter().map(|(_, c)| c).collect();
+    if v.is_empty() {
+        return f64::INFINITY;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
 
@@ -136,6 +161,10 @@ impl<F: Fitter + ?Sized> Fitter for &F {
         (**self).point_costs(body, points)
     }
 
+    fn transfer_costs(&self, body: &RigidBody, points: &[PointIdx]) -> Vec<(PointIdx, f64)> {
+        (**self).transfer_costs(body, points)
+    }
+
     fn side_cost(&self, body: &RigidBody, points: &[PointIdx]) -> f64 {
         (**self).side_cost(body, points)
     }
@@ -154,6 +183,10 @@ pub struct RigidFitter<'a> {
     pub full: &'a asfm_rigid::Params,
     /// Parameters of the merge trials.
     pub trial: &'a asfm_rigid::Params,
+    /// Parameters of a probe: the trial's, one round.
+    pub probe: asfm_rigid::Params,
+    /// Parameters of the rest of a trial: the trial's rounds less one.
+    pub rest: asfm_rigid::Params,
     /// Which cost the merge test compares.
     pub cost: crate::MergeCost,
 }
@@ -210,6 +243,8 @@ impl Fitter for RigidFitter<'_> {
         let params = match effort {
             Effort::Trial => self.trial,
             Effort::Final => self.full,
+            Effort::Probe => &self.probe,
+            Effort::Rest => &self.rest,
         };
         asfm_rigid::fit_body_from(
             self.observations,

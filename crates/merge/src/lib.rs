@@ -88,8 +88,10 @@ use serde::{Deserialize, Serialize};
 /// Bump when the output changes for the same input (11: a dissolved component's point goes to
 /// a moving component that explains it before the fixed main body; 12: the dissolving test
 /// compares with the component's own residuals corrected for its motion's degrees of freedom;
-/// 13: the per-side test's level is derived from each side's counts, γc = "auto").
-pub const STAGE_VERSION: u32 = 13;
+/// 13: the per-side test's level is derived from each side's counts, γc = "auto"; 14: a pair
+/// is decided at a start, by a probe, or by the trial, whichever settles it first, and the
+/// undecided band is refitted with trial effort instead of full effort).
+pub const STAGE_VERSION: u32 = 14;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]
@@ -177,9 +179,9 @@ pub struct Params {
     /// each side's level from its counts of points, sightings and frames at significance
     /// [`Params::merge_alpha`] ([`level`]); with the other costs it is the seed's 2.
     pub gamma_c: PxLevel,
-    /// A union that fails the derived level with a cost ratio below this is refitted with the
-    /// full rigid parameters, once from each side's motion, before it is judged (the trial
-    /// is a partly converged fit and can stop in a wrong minimum). Above it a trial's failure
+    /// A union that fails the derived level with a cost ratio below this is fitted again
+    /// with the trial parameters, once from each side's motion alone, before it is judged
+    /// (the trial starts from the better-looking side and can stop in a wrong minimum). Above it a trial's failure
     /// is taken as final. A bound on work, not a test: > 1. Default 4 (docs/method/merge.md
     /// has its measured sensitivity).
     pub refit_below: f64,
@@ -364,6 +366,14 @@ pub fn run(input: &Input<'_>, params: &Params, progress: &dyn Progress) -> Resul
         rayspace: input.rayspace,
         full: &params.rigid,
         trial: &params.trial_rigid,
+        probe: asfm_rigid::Params {
+            max_rounds: 1,
+            ..params.trial_rigid.clone()
+        },
+        rest: asfm_rigid::Params {
+            max_rounds: params.trial_rigid.max_rounds.saturating_sub(1).max(1),
+            ..params.trial_rigid.clone()
+        },
         cost: params.merge_cost,
     };
     merge_with(

@@ -7,7 +7,7 @@ use crate::level::{Level, SideCounts, derived_level};
 use crate::{Error, MergeCost, Params};
 use asfm_types::{
     MergeDecision, MergeTrial, Merged, PointIdx, Progress, PxLevel, RigidBodies, RigidBody,
-    Segmentation,
+    Segmentation, TrialBasis,
 };
 use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
@@ -32,7 +32,13 @@ struct TrialResult {
     a: usize,
     b: usize,
     matrix: usize,
+    /// The union's body; `Err` when its fit failed. A union that passed at a start has no
+    /// body until it is accepted ([`TrialResult::start`]).
     body: Result<RigidBody, String>,
+    /// The side (0: `a`, 1: `b`) whose motion the union passed at without a fit.
+    start: Option<usize>,
+    /// The state the costs were measured on.
+    basis: TrialBasis,
     cost_union: f64,
     threshold: f64,
     /// The order of acceptance, lowest first: the larger of the two sides' ratios over the
@@ -82,11 +88,37 @@ fn judge(
     params: &Params,
     fitter: &dyn Fitter,
 ) -> (f64, f64, f64) {
-    match (body, params.merge_cost) {
-        (Err(_), _) => (f64::NAN, f64::NAN, f64::NAN),
-        (Ok(u), MergeCost::PerSide) => {
+    match body {
+        Err(_) => (f64::NAN, f64::NAN, f64::NAN),
+        Ok(u) => judge_costs(
+            &|c: &Component| fitter.side_cost(u, &c.points),
+            None,
+            u,
+            ca,
+            cb,
+            params,
+            fitter,
+        ),
+    }
+}
+
+/// [`judge`] of a union state given by how it explains each side (`cost_on(side)`, the
+/// median per-point cost, pixels²) and its body (for the costs other than `per_side`).
+/// `at_start` is the side whose ratio is 1 by construction (the start's own motion): it
+/// decides nothing about the excess, so the rank is the other side's alone.
+fn judge_costs(
+    cost_on: &dyn Fn(&Component) -> f64,
+    at_start: Option<&Component>,
+    u: &RigidBody,
+    ca: &Component,
+    cb: &Component,
+    params: &Params,
+    fitter: &dyn Fitter,
+) -> (f64, f64, f64) {
+    match params.merge_cost {
+        MergeCost::PerSide => {
             let side = |c: &Component, other: &Component| {
-                let ratio = fitter.side_cost(u, &c.points) / c.cost.max(f64::MIN_POSITIVE);
+                let ratio = cost_on(c) / c.cost.max(f64::MIN_POSITIVE);
                 let counts = (side_counts(c, fitter), side_counts(other, fitter));
                 let level = match (params.gamma_c, counts) {
                     (PxLevel::Px(g), _) => Level::given(g),
@@ -99,7 +131,14 @@ fn judge(
             };
             // The side that fails most clearly decides (ratio over its level).
             let (sa, sb) = (side(ca, cb), side(cb, ca));
-            let rank = (sa.0 / sa.1.expected).max(sb.0 / sb.1.expected);
+            let excess = |c: &Component, (ratio, level): (f64, Level)| {
+                if at_start.is_some_and(|st| std::ptr::eq(st, c)) {
+                    0.0
+                } else {
+                    ratio / level.expected
+                }
+            };
+            let rank = excess(ca, sa).max(excess(cb, sb));
             let (ratio, level) = if sa.0 / sa.1.level >= sb.0 / sb.1.level {
                 sa
             } else {
@@ -107,12 +146,133 @@ fn judge(
             };
             (ratio, level.level, rank)
         }
-        (Ok(u), _) => {
+        _ => {
             let cost = fitter.normalized_cost(u);
             let threshold = params.gamma_c.or(SEED_GAMMA_C) * 0.5 * (ca.cost + cb.cost);
             (cost, threshold, cost / threshold)
         }
     }
+}
+
+/// The union judged at a start: `start`'s motion with every point of both sides
+/// triangulated under it ([`Fitter::transfer_costs`]). A rigid motion under which both sides
+/// pass exists when this passes; the fitted union can only lower the total cost from there.
+fn judge_at_start(
+    start: &Component,
+    ca: &Component,
+    cb: &Component,
+    params: &Params,
+    fitter: &dyn Fitter,
+) -> (f64, f64, f64) {
+    let cost_on = |c: &Component| {
+        if std::ptr::eq(c, start) {
+            c.cost
+        } else {
+            crate::fitter::median_cost(fitter.transfer_costs(&start.body, &c.points))
+        }
+    };
+    judge_costs(&cost_on, Some(start), &start.body, ca, cb, params, fitter)
+}
+
+impl TrialResult {
+    /// Whether the union passed its test (at a start, or with a fitted body).
+    fn passes(&self) -> bool {
+        (self.body.is_ok() || self.start.is_some())
+            && self.cost_union.is_finite()
+            && self.cost_union < self.threshold
+    }
+}
+
+/// Whether a judged union state passes.
+fn passes((ratio, level, _): (f64, f64, f64)) -> bool {
+    ratio.is_finite() && ratio < level
+}
+
+/// Tries the union of components `a` and `b` (nominated by matrix `m`), cheapest evidence
+/// first (docs/method/merge.md, "Deciding a pair"):
+/// 1. **at a start**: each side's fitted motion with the other side's points triangulated
+///    under it. When one passes, a rigid motion that explains both sides exists, and the
+///    pair passes without a fit (a union with the main body only at the main body's
+///    motion, since the union stays fixed in w);
+/// 2. **probe**: the first round of the union's rigid fit from the two sides' motions;
+///    it decides when it passes (a failed probe decides nothing: from a poor start it can
+///    fail by 40× its level where the whole trial passes);
+/// 3. **trial**: the remaining rounds from the probe's state;
+/// 4. **refit**: a union that still fails its derived level with a ratio below
+///    `refit_below` is fitted again from each side's motion alone, the better kept (a
+///    start from the worse-fitted side can stop in a wrong minimum).
+fn try_union(
+    a: usize,
+    b: usize,
+    m: usize,
+    comps: &[Component],
+    params: &Params,
+    fitter: &dyn Fitter,
+) -> TrialResult {
+    let (ca, cb) = (&comps[a], &comps[b]);
+    let fixed = ca.fixed || cb.fixed;
+    let derived = params.gamma_c == PxLevel::Auto && params.merge_cost == MergeCost::PerSide;
+    let result = |body, decision: (f64, f64, f64), start, basis| TrialResult {
+        a,
+        b,
+        matrix: m,
+        body,
+        start,
+        basis,
+        cost_union: decision.0,
+        threshold: decision.1,
+        rank: decision.2,
+    };
+    if derived && params.warm_start {
+        let mut best: Option<(usize, (f64, f64, f64))> = None;
+        for (side, c) in [ca, cb].into_iter().enumerate() {
+            if fixed && !c.fixed {
+                continue;
+            }
+            let d = judge_at_start(c, ca, cb, params, fitter);
+            if passes(d) && best.is_none_or(|(_, bd)| d.2 < bd.2) {
+                best = Some((side, d));
+            }
+        }
+        if let Some((side, d)) = best {
+            return result(Err("not fitted".into()), d, Some(side), TrialBasis::Start);
+        }
+    }
+    let pts = union_sorted(&ca.points, &cb.points);
+    let both = [&ca.body, &cb.body];
+    let starts: &[&RigidBody] = if params.warm_start { &both } else { &[] };
+    let fit = |starts: &[&RigidBody], effort| {
+        fitter.fit_from(a, &pts, fixed, starts, effort, &asfm_types::NoProgress)
+    };
+    let mut body = fit(starts, Effort::Probe);
+    let mut decision = judge(&body, ca, cb, params, fitter);
+    let mut basis = TrialBasis::Probe;
+    if passes(decision) {
+        return result(body, decision, None, basis);
+    }
+    if let Ok(probe) = &body {
+        let rest = fit(&[probe], Effort::Rest);
+        if rest.is_ok() {
+            decision = judge(&rest, ca, cb, params, fitter);
+            body = rest;
+            basis = TrialBasis::Trial;
+        }
+    }
+    if derived && !passes(decision) && decision.0 < params.refit_below && body.is_ok() {
+        for start in both {
+            let refit = fit(&[start], Effort::Trial);
+            if refit.is_err() {
+                continue;
+            }
+            let judged = judge(&refit, ca, cb, params, fitter);
+            if judged.0 / judged.1 < decision.0 / decision.1 {
+                decision = judged;
+                body = refit;
+                basis = TrialBasis::Refit;
+            }
+        }
+    }
+    result(body, decision, None, basis)
 }
 
 /// The cost of a component's own body in the merge test.
@@ -246,72 +406,17 @@ pub fn merge_with(
             break;
         }
         progress.start(&format!("merge: round {round}"), todo.len() as u64);
-        let results: Vec<TrialResult> = todo
+        let mut results: Vec<TrialResult> = todo
             .par_iter()
             .map(|&(a, b, m)| {
-                let (ca, cb) = (&comps[a], &comps[b]);
-                let pts = union_sorted(&ca.points, &cb.points);
-                let starts = [&ca.body, &cb.body];
-                let mut body = fitter.fit_from(
-                    a,
-                    &pts,
-                    ca.fixed || cb.fixed,
-                    if params.warm_start { &starts[..] } else { &[] },
-                    Effort::Trial,
-                    &asfm_types::NoProgress,
-                );
-                let mut decision = judge(&body, ca, cb, params, fitter);
-                // A trial is a partly converged fit from the better-looking of two starts;
-                // its leftover error is a fixed number of pixels², which the derived level
-                // (a few per cent at low noise) can mistake for motion, and from a poor start
-                // it can stop in a wrong minimum. A union that fails the derived level with
-                // a ratio below `refit_below` is refitted with full effort from each side's
-                // own motion in turn, and judged by the better refit.
-                if params.gamma_c == PxLevel::Auto
-                    && params.merge_cost == MergeCost::PerSide
-                    && decision.0 >= decision.1
-                    && decision.0 < params.refit_below
-                    && body.is_ok()
-                {
-                    for start in [&ca.body, &cb.body] {
-                        let refit = fitter.fit_from(
-                            a,
-                            &pts,
-                            ca.fixed || cb.fixed,
-                            &[start],
-                            Effort::Final,
-                            &asfm_types::NoProgress,
-                        );
-                        if refit.is_err() {
-                            continue;
-                        }
-                        let judged = judge(&refit, ca, cb, params, fitter);
-                        if judged.0 / judged.1 < decision.0 / decision.1 {
-                            decision = judged;
-                            body = refit;
-                        }
-                    }
-                }
-                let (cost_union, threshold, rank) = decision;
+                let r = try_union(a, b, m, &comps, params, fitter);
                 progress.advance(1);
-                TrialResult {
-                    a,
-                    b,
-                    matrix: m,
-                    body,
-                    cost_union,
-                    threshold,
-                    rank,
-                }
+                r
             })
             .collect();
-        progress.finish();
         // Accept in order of the cost ratio; a component merges at most once per round.
         let mut passed: Vec<usize> = (0..results.len())
-            .filter(|&i| {
-                let r = &results[i];
-                r.body.is_ok() && r.cost_union.is_finite() && r.cost_union < r.threshold
-            })
+            .filter(|&i| results[i].passes())
             .collect();
         passed.sort_by(|&i, &j| results[i].rank.total_cmp(&results[j].rank).then(i.cmp(&j)));
         let mut busy = vec![false; comps.len()];
@@ -324,9 +429,53 @@ pub fn merge_with(
                 accepted[i] = true;
             }
         }
+        // An accepted union gets a trial's body, as converged as one the whole trial fitted:
+        // from its passing side's motion when it passed at a start, the rest of the trial
+        // from its probe when the probe decided (a failed fit of a start fails the merge; a
+        // probe's body stays when its rest fails).
+        let unfinished: Vec<usize> = (0..results.len())
+            .filter(|&i| {
+                accepted[i] && matches!(results[i].basis, TrialBasis::Start | TrialBasis::Probe)
+            })
+            .collect();
+        let bodies: Vec<Result<RigidBody, String>> = unfinished
+            .par_iter()
+            .map(|&i| {
+                let r = &results[i];
+                let (ca, cb) = (&comps[r.a], &comps[r.b]);
+                let (start, effort) = match (&r.body, r.start) {
+                    (Ok(probe), _) => (probe, Effort::Rest),
+                    (Err(_), Some(0)) => (&ca.body, Effort::Trial),
+                    (Err(_), _) => (&cb.body, Effort::Trial),
+                };
+                fitter.fit_from(
+                    r.a,
+                    &union_sorted(&ca.points, &cb.points),
+                    ca.fixed || cb.fixed,
+                    &[start],
+                    effort,
+                    &asfm_types::NoProgress,
+                )
+            })
+            .collect();
+        for (&i, body) in unfinished.iter().zip(bodies) {
+            let r = &mut results[i];
+            match body {
+                Ok(body) => r.body = Ok(body),
+                Err(e) if r.body.is_err() => {
+                    accepted[i] = false;
+                    busy[r.a] = false;
+                    busy[r.b] = false;
+                    r.start = None;
+                    r.body = Err(e);
+                }
+                Err(_) => {}
+            }
+        }
+        progress.finish();
         let passed_set: BTreeSet<usize> = passed.iter().copied().collect();
         for (i, r) in results.iter().enumerate() {
-            let decision = if r.body.is_err() || !r.cost_union.is_finite() {
+            let decision = if (r.body.is_err() && r.start.is_none()) || !r.cost_union.is_finite() {
                 MergeDecision::Failed
             } else if accepted[i] {
                 MergeDecision::Merged
@@ -351,6 +500,7 @@ pub fn merge_with(
                 cost_union: r.cost_union,
                 threshold: r.threshold,
                 decision,
+                basis: r.basis,
             });
         }
         if !accepted.iter().any(|x| *x) {

@@ -120,8 +120,9 @@ use serde::{Deserialize, Serialize};
 pub use solver::LinearSolver;
 use solver::{CostTrace, LevenbergMarquardt};
 
-/// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 3;
+/// Bump when the output changes for the same input (4: the Schur fill is summed tile by
+/// tile, which changes the last digits).
+pub const STAGE_VERSION: u32 = 4;
 
 /// The artifacts the rigid stage reads.
 #[derive(Debug, Clone, Copy)]

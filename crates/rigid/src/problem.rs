@@ -510,39 +510,26 @@ impl BodyProblem<'_> {
         let mut a = Matrix3::<f64>::zeros();
         let mut h = V3::zeros();
         let sightings = &self.data.sightings;
-        // Per point: the frames of its used sightings and the stacked W_k and
-        // Y_k = W_k V_p⁻¹ (6m × 3 each). The fill −Σ W_j V_p⁻¹ W_iᵀ of the point is one
-        // product −W Yᵀ per pair of runs of consecutive frames (a track is mostly one run),
-        // written into the lower triangle by faer's matmul (sequential: the result does not
-        // depend on the thread count).
-        use faer::linalg::matmul::triangular::{BlockStructure, matmul};
-        use faer::{Accum, Mat, MatMut, Par};
-        let mut frames: Vec<usize> = Vec::new();
-        let mut runs: Vec<(usize, usize)> = Vec::new();
+        // Per point: Q_k = W_k L_p for each used sighting k, with V_p⁻¹ = L_p L_pᵀ, so the
+        // point's fill −Σ W_j V_p⁻¹ W_iᵀ is −Q Qᵀ ([`schur_fill`]); the right-hand side and
+        // the constraint coupling are summed per sighting.
+        let mut fill = FillRows::default();
         for pt in 0..np {
             if !self.point_active[pt] {
                 continue;
             }
             let vi = v_inv[pt];
+            let l = vi.cholesky()?.l();
             let gp = n.g_point[pt];
-            frames.clear();
-            let ks: Vec<usize> = (self.data.point_start[pt]..self.data.point_start[pt + 1])
-                .filter(|&k| self.sighting_active[k])
-                .collect();
-            let m = ks.len();
-            let mut wcat = Mat::<f64>::zeros(6 * m, 3);
-            let mut ycat = Mat::<f64>::zeros(6 * m, 3);
-            for (j, &k) in ks.iter().enumerate() {
+            fill.begin_point();
+            for k in self.data.point_start[pt]..self.data.point_start[pt + 1] {
+                if !self.sighting_active[k] {
+                    continue;
+                }
                 let w = &n.w[k];
                 let y = w * vi;
-                for c in 0..3 {
-                    for r in 0..6 {
-                        wcat[(6 * j + r, c)] = w[(r, c)];
-                        ycat[(6 * j + r, c)] = y[(r, c)];
-                    }
-                }
                 let fi = sightings[k].frame;
-                frames.push(fi);
+                fill.push(fi, &(w * l));
                 // rhs_i += Y_i g_p   (b = −g_c + Σ W V⁻¹ g_p), B_i += Y_i
                 let t = y * gp;
                 for r in 0..6 {
@@ -556,43 +543,12 @@ impl BodyProblem<'_> {
                     }
                 }
             }
-            runs.clear();
-            for j in 0..m {
-                match runs.last_mut() {
-                    Some((start, len)) if frames[*start] + *len == frames[j] => *len += 1,
-                    _ => runs.push((j, 1)),
-                }
-            }
-            let mut sm = MatMut::from_column_major_slice_mut(&mut s[..], dim, dim);
-            for (ia, &(ja, la)) in runs.iter().enumerate() {
-                for &(jb, lb) in &runs[ia..] {
-                    // rows: run b's frames, columns: run a's frames (f_b ≥ f_a)
-                    let dst =
-                        sm.as_mut()
-                            .submatrix_mut(6 * frames[jb], 6 * frames[ja], 6 * lb, 6 * la);
-                    let structure = if ja == jb {
-                        BlockStructure::TriangularLower
-                    } else {
-                        BlockStructure::Rectangular
-                    };
-                    matmul(
-                        dst,
-                        structure,
-                        Accum::Add,
-                        wcat.as_ref().subrows(6 * jb, 6 * lb),
-                        BlockStructure::Rectangular,
-                        ycat.as_ref().subrows(6 * ja, 6 * la).transpose(),
-                        BlockStructure::Rectangular,
-                        -1.0,
-                        Par::Seq,
-                    );
-                }
-            }
             if constrained {
                 a += vi;
                 h += vi * gp;
             }
         }
+        schur_fill(&fill, nf, &mut s, dim);
         // The pose blocks: damped U on the diagonal, the smoothness coupling below it, the
         // reference point's row.
         let add_block = |s: &mut [f64],
@@ -897,6 +853,138 @@ pub(crate) struct Step {
     pub origin: V3,
     pub point: Vec<V3>,
     pub predicted: f64,
+}
+
+/// The rows `Q_k = W_k L_p` (6 × 3, column-major) of every point's used sightings, with their
+/// frames, point by point ([`schur_fill`]).
+#[derive(Debug, Default)]
+pub(crate) struct FillRows {
+    /// 18 values per sighting.
+    q: Vec<f64>,
+    /// The frame of each sighting.
+    frame: Vec<usize>,
+    /// Where each point's sightings start in `frame` (one entry per point, plus the end).
+    start: Vec<usize>,
+}
+
+impl FillRows {
+    fn begin_point(&mut self) {
+        self.start.push(self.frame.len());
+    }
+
+    fn push(&mut self, frame: usize, q: &nalgebra::Matrix6x3<f64>) {
+        self.frame.push(frame);
+        self.q.extend_from_slice(q.as_slice());
+    }
+
+    fn points(&self) -> usize {
+        self.start.len()
+    }
+
+    fn range(&self, p: usize) -> std::ops::Range<usize> {
+        self.start[p]..self.start.get(p + 1).copied().unwrap_or(self.frame.len())
+    }
+}
+
+/// Frames per tile of [`schur_fill`].
+const FILL_TILE_FRAMES: usize = 8;
+
+/// Subtracts every point's fill `Q Qᵀ` from the lower triangle of the reduced pose system
+/// `s` (column-major, `dim` × `dim`, the poses first). Each point's contribution is a rank-3
+/// product; done point by point, every product writes its whole (6m)² block for 3 multiply-adds
+/// per entry, and the writes, not the arithmetic, take the time. So the frames are cut into
+/// tiles of [`FILL_TILE_FRAMES`], and for every pair of tiles the points seen in both are
+/// gathered into two panels (the tile's 6 rows per frame × 3 columns per point) and
+/// multiplied at once: the same arithmetic, one write per entry per tile pair. The points are
+/// summed in a fixed order, so the result does not depend on the thread count.
+fn schur_fill(rows: &FillRows, nf: usize, s: &mut [f64], dim: usize) {
+    use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+    use faer::{Accum, MatMut, MatRef, Par};
+    let tiles = nf.div_ceil(FILL_TILE_FRAMES);
+    // Per point, the runs of its sightings by tile: (tile, first, end) in `rows`.
+    let mut by_pair: Vec<Vec<(usize, usize, usize, usize)>> = vec![Vec::new(); tiles * tiles];
+    let mut spans: Vec<(usize, usize, usize)> = Vec::new();
+    for p in 0..rows.points() {
+        spans.clear();
+        for k in rows.range(p) {
+            let t = rows.frame[k] / FILL_TILE_FRAMES;
+            match spans.last_mut() {
+                Some((tile, _, end)) if *tile == t => *end = k + 1,
+                _ => spans.push((t, k, k + 1)),
+            }
+        }
+        for (ia, &(ti, ai, ae)) in spans.iter().enumerate() {
+            for &(tj, bj, be) in &spans[..=ia] {
+                by_pair[ti * tiles + tj].push((ai, ae, bj, be));
+            }
+        }
+    }
+    let mut sm = MatMut::from_column_major_slice_mut(s, dim, dim);
+    // Two panels, column-major, reused across tile pairs (written through plain slices: an
+    // indexed write per value cost more than the products).
+    let (mut pi, mut pj): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let gather = |panel: &mut Vec<f64>,
+                  height: usize,
+                  f0: usize,
+                  points: usize,
+                  ranges: &mut dyn Iterator<Item = (usize, usize)>| {
+        panel.clear();
+        panel.resize(height * 3 * points, 0.0);
+        for (c, (start, end)) in ranges.enumerate() {
+            for k in start..end {
+                let r0 = 6 * (rows.frame[k] - f0);
+                let q = &rows.q[18 * k..18 * k + 18];
+                for cc in 0..3 {
+                    let col = (3 * c + cc) * height + r0;
+                    panel[col..col + 6].copy_from_slice(&q[6 * cc..6 * cc + 6]);
+                }
+            }
+        }
+    };
+    for ti in 0..tiles {
+        let fi0 = ti * FILL_TILE_FRAMES;
+        let rows_i = 6 * (FILL_TILE_FRAMES.min(nf - fi0));
+        for tj in 0..=ti {
+            let list = &by_pair[ti * tiles + tj];
+            if list.is_empty() {
+                continue;
+            }
+            let fj0 = tj * FILL_TILE_FRAMES;
+            let rows_j = 6 * (FILL_TILE_FRAMES.min(nf - fj0));
+            let cols = 3 * list.len();
+            gather(
+                &mut pi,
+                rows_i,
+                fi0,
+                list.len(),
+                &mut list.iter().map(|e| (e.0, e.1)),
+            );
+            gather(
+                &mut pj,
+                rows_j,
+                fj0,
+                list.len(),
+                &mut list.iter().map(|e| (e.2, e.3)),
+            );
+            let dst = sm.as_mut().submatrix_mut(6 * fi0, 6 * fj0, rows_i, rows_j);
+            let structure = if ti == tj {
+                BlockStructure::TriangularLower
+            } else {
+                BlockStructure::Rectangular
+            };
+            matmul(
+                dst,
+                structure,
+                Accum::Add,
+                MatRef::from_column_major_slice(&pi, rows_i, cols),
+                BlockStructure::Rectangular,
+                MatRef::from_column_major_slice(&pj, rows_j, cols).transpose(),
+                BlockStructure::Rectangular,
+                -1.0,
+                Par::Seq,
+            );
+        }
+    }
 }
 
 /// Solves the symmetric positive definite system `S x = b` in place by a dense Cholesky

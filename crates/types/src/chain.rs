@@ -17,6 +17,21 @@ pub enum MergeDecision {
     Superseded,
 }
 
+/// Which union state a merge trial was judged on (merge stage version 14).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TrialBasis {
+    /// One side's fitted motion with the other side's points triangulated under it, no
+    /// optimization: a rigid motion under which both sides pass.
+    Start,
+    /// The first round of the union's rigid fit.
+    Probe,
+    /// The whole reduced-effort trial fit.
+    #[default]
+    Trial,
+    /// The trial continued from each side's motion in turn, the better kept.
+    Refit,
+}
+
 /// One pair tried by the merge stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MergeTrial {
@@ -42,6 +57,8 @@ pub struct MergeTrial {
     pub threshold: f64,
     /// What was decided.
     pub decision: MergeDecision,
+    /// The union state the costs were measured on.
+    pub basis: TrialBasis,
 }
 
 /// The merge artifact: the merged segmentation, its rigid bodies and the log.
@@ -103,7 +120,7 @@ impl Artifact for Merged {
         ));
         lines.extend(self.log.iter().map(|t| {
             format!(
-                "  round {} {:?} + {:?} ({}): cost {:.3} / {:.3}, union {:.3}, threshold {:.3}: {:?}",
+                "  round {} {:?} + {:?} ({}): cost {:.3} / {:.3}, union {:.3}, threshold {:.3} ({:?}): {:?}",
                 t.round,
                 t.segments_a,
                 t.segments_b,
@@ -112,6 +129,7 @@ impl Artifact for Merged {
                 t.cost_b,
                 t.cost_union,
                 t.threshold,
+                t.basis,
                 t.decision
             )
         }));

@@ -52,7 +52,9 @@ pub mod segmentation;
 pub mod stats;
 pub mod truth;
 
-pub use chain::{ChainEdge, KinematicChain, MergeDecision, MergeTrial, Merged, Reassignment};
+pub use chain::{
+    ChainEdge, KinematicChain, MergeDecision, MergeTrial, Merged, Reassignment, TrialBasis,
+};
 pub use evaluation::Evaluation;
 pub use factor::{Factorization, SegmentFactorization};
 pub use ids::{FrameIdx, JointIdx, PartIdx, PointIdx, SegmentIdx};
