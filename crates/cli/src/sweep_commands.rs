@@ -12,7 +12,8 @@ use std::path::PathBuf;
 pub struct SweepArgs {
     /// A built-in sweep: illumination (NMC and fly-by × θ, 26 runs), nmc-completion
     /// (completion × θ, 91 runs), pose-noise (route × random/drift × attitude × position
-    /// pose errors, 48 runs) or robustness (route × noise × gross outliers × slides, 64 runs).
+    /// pose errors, 48 runs), robustness (route × noise × gross outliers × slides, 64 runs) or
+    /// generalization (θ 0°, 30° × 30 random satellites × route, 120 runs).
     #[arg(long)]
     pub preset: Option<String>,
     /// A sweep file (TOML: name, [base], [[axis]] key + values; see docs/SWEEPS.md).
@@ -20,8 +21,14 @@ pub struct SweepArgs {
     pub file: Option<PathBuf>,
     /// Build summary.csv, summary.json and figures/ of a sweep folder from its run folders
     /// (after the jobs of --emit-jobs ran elsewhere).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "jobs", "emit_jobs", "sets", "print"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "emit_jobs", "sets", "print"])]
     pub collect: Option<PathBuf>,
+    /// After the summary, attribute every failed run: rerun a copy of it with each oracle
+    /// stage in pipeline order (rayspace, segment, rigid, merge, chain, articulate) until it
+    /// passes; the first such stage is the first whose output is wrong. Writes
+    /// DIR/attribution.csv; --jobs runs at once.
+    #[arg(long, conflicts_with_all = ["emit_jobs", "print"])]
+    pub attribute: bool,
     /// The sweep folder. Default: sweeps/<name>.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -48,6 +55,9 @@ pub fn sweep(args: SweepArgs, quiet: bool) -> Result<()> {
     if let Some(dir) = &args.collect {
         let summary = sweep::collect(dir)
             .with_context(|| format!("{}: cannot collect the sweep", dir.display()))?;
+        if args.attribute {
+            attribute(&summary, dir, usize::from(args.jobs), quiet)?;
+        }
         return report(&summary, dir, quiet);
     }
     let mut spec = match (&args.preset, &args.file) {
@@ -133,7 +143,47 @@ pub fn sweep(args: SweepArgs, quiet: bool) -> Result<()> {
         jobs: usize::from(args.jobs),
     };
     let summary = sweep::run_sweep(&spec, &options, &progress)?;
+    if args.attribute {
+        attribute(&summary, &out, usize::from(args.jobs), quiet)?;
+    }
     report(&summary, &out, quiet)
+}
+
+/// `--attribute`: the first wrong stage of every failed run, and a count by cause.
+fn attribute(
+    summary: &sweep::Summary,
+    out: &std::path::Path,
+    jobs: usize,
+    quiet: bool,
+) -> Result<()> {
+    let progress = |a: &sweep::Attribution, done: usize, total: usize| {
+        if quiet {
+            return;
+        }
+        let mut err = std::io::stderr().lock();
+        let _ = writeln!(
+            err,
+            "[attribution {done}/{total}] {}: fails {}; first wrong stage: {}",
+            a.run,
+            a.failed_checks.join(", "),
+            a.first_wrong
+                .map_or("none (even the true model fails)".into(), |s| s.to_string()),
+        );
+    };
+    let results = sweep::attribute(out, summary, jobs, &progress)?;
+    if !quiet {
+        let mut by: std::collections::BTreeMap<String, usize> = Default::default();
+        for a in &results {
+            *by.entry(a.first_wrong.map_or("none".into(), |s| s.to_string()))
+                .or_default() += 1;
+        }
+        println!("first wrong stage of the {} failed runs:", results.len());
+        for (stage, n) in by {
+            println!("  {stage}: {n}");
+        }
+        println!("attribution: {}", out.join("attribution.csv").display());
+    }
+    Ok(())
 }
 
 fn report(summary: &sweep::Summary, out: &std::path::Path, quiet: bool) -> Result<()> {

@@ -72,7 +72,7 @@ use asfm_types::{
 use std::collections::BTreeMap;
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 3;
+pub const STAGE_VERSION: u32 = 4;
 
 /// Every metric key evaluate writes (besides `timing_s.<stage>`), in table order.
 pub const KEYS: &[&str] = &[
@@ -101,6 +101,7 @@ pub const KEYS: &[&str] = &[
     "cameras.refined_pixel_error_px",
     "reconstruction.e3d",
     "reconstruction.reprojection_rms_px",
+    "reconstruction.scene_size",
     "chain.joints_found",
     "chain.joints_truth",
     "chain.joints_matched",
@@ -637,6 +638,10 @@ pub fn run_detailed(
     progress.advance(1);
 
     // Reconstruction.
+    ev.set(
+        "reconstruction.scene_size",
+        truth.and_then(recon::scene_size),
+    );
     let recon = if let Some(m) = input.model {
         Some(recon::Reconstruction::from_model(m, obs.points()))
     } else if let Some(m) = input.merged {

@@ -141,3 +141,24 @@ pub fn reprojection_rms_px(
     }
     (n > 0).then(|| (sum / n as f64).sqrt())
 }
+
+/// The satellite's size: the largest side of the axis-aligned box around the truth's points
+/// in w at the first frame, model units (`None` without 3D truth or points). The nominal
+/// satellite's is 10 (its panels span y from −5 to 5). The sweeps pass EJ at 1 % of it
+/// when that is more than 0.1 units (issue 22).
+pub fn scene_size(truth: &GroundTruth) -> Option<f64> {
+    truth.w_from_part.as_ref()?.first()?;
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in 0..truth.points() {
+        let q = truth.point_in_w(0, p)?;
+        for k in 0..3 {
+            lo[k] = lo[k].min(q[k]);
+            hi[k] = hi[k].max(q[k]);
+        }
+    }
+    let size = (0..3)
+        .map(|k| hi[k] - lo[k])
+        .fold(f64::NEG_INFINITY, f64::max);
+    size.is_finite().then_some(size)
+}

@@ -52,7 +52,17 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// The built-in sweeps (`asfm sweep --preset NAME`).
-pub const PRESETS: [&str; 4] = ["illumination", "nmc-completion", "pose-noise", "robustness"];
+pub const PRESETS: [&str; 5] = [
+    "illumination",
+    "nmc-completion",
+    "pose-noise",
+    "robustness",
+    "generalization",
+];
+
+/// The satellite seeds of the `generalization` preset: 1-15 are the half parameters may be
+/// chosen on, 16-30 the held-back half (reported apart).
+pub const GENERALIZATION_SEEDS: std::ops::RangeInclusive<i64> = 1..=30;
 
 /// One swept parameter: a config key (`sim.theta_deg`, `segment.k`, any key `--set` takes)
 /// and its values, in order.
@@ -269,6 +279,27 @@ impl Sweep {
                     float_axis("sim.slide_fraction", &[0.0, 0.05]),
                 ],
             },
+            "generalization" => {
+                let mut sim = toml::Table::new();
+                sim.insert("satellite".into(), toml::Value::String("random".into()));
+                let mut base = toml::Table::new();
+                base.insert("sim".into(), toml::Value::Table(sim));
+                Sweep {
+                    name: "generalization".into(),
+                    description: "Issue 22: 30 random satellites (sim.satellite = \"random\", \
+                                  satellite_seed 1-30; 1-15 the tuned half, 16-30 held back) \
+                                  × NMC and fly-by × θ ∈ {0°, 30°} (120 runs), θ slowest so \
+                                  that the θ = 0 runs come first."
+                        .into(),
+                    sets: vec![],
+                    base,
+                    axes: vec![
+                        int_axis("sim.theta_deg", [0, 30]),
+                        int_axis("sim.satellite_seed", GENERALIZATION_SEEDS),
+                        route_axis(),
+                    ],
+                }
+            }
             other => {
                 return Err(Error::Usage(format!(
                     "no preset `{other}`; the presets are {}",
@@ -408,6 +439,17 @@ pub enum Check {
     AtMost(f64),
     /// value ≥ limit.
     AtLeast(f64),
+    /// value ≤ max(limit, share × the metric named here): an absolute limit or a share of a
+    /// size, whichever is larger (EJ: 0.1 units or 1 % of the satellite's size, issue 22).
+    /// Without the named metric, the absolute limit.
+    AtMostOrShare {
+        /// The absolute limit.
+        limit: f64,
+        /// The share of the size.
+        share: f64,
+        /// The metric key of the size.
+        of: &'static str,
+    },
     /// value equals the metric named here (a count against the truth's count).
     Equals(&'static str),
     /// value is 1 (a yes/no metric).
@@ -470,7 +512,11 @@ pub const THRESHOLDS: [Threshold; 9] = [
         key: "joints.location_error",
         label: "EJ",
         unit: "model units",
-        check: Check::AtMost(0.1),
+        check: Check::AtMostOrShare {
+            limit: 0.1,
+            share: 0.01,
+            of: "reconstruction.scene_size",
+        },
     },
     Threshold {
         key: "joints.angle_range_error_deg",
@@ -494,6 +540,7 @@ impl Threshold {
         };
         match self.check {
             Check::AtMost(t) => v <= t,
+            Check::AtMostOrShare { .. } => v <= self.limit_for(eval).unwrap_or(f64::INFINITY),
             Check::AtLeast(t) => v >= t,
             Check::Equals(other) => eval.get(other) == Some(v),
             Check::IsTrue => v == 1.0,
@@ -514,6 +561,10 @@ impl Threshold {
         };
         let s = match self.check {
             Check::AtMost(t) => t / (t + v.max(0.0)),
+            Check::AtMostOrShare { limit, .. } => {
+                let t = self.limit_for(eval).unwrap_or(limit);
+                t / (t + v.max(0.0))
+            }
             Check::AtLeast(l) => {
                 let t = 1.0 - l;
                 t / (t + (1.0 - v).max(0.0))
@@ -531,10 +582,25 @@ impl Threshold {
         }
     }
 
+    /// The upper limit of an `AtMost` or `AtMostOrShare` check for this evaluation (the
+    /// larger of the limit and the share of the size when the size is there).
+    pub fn limit_for(&self, eval: &Evaluation) -> Option<f64> {
+        match self.check {
+            Check::AtMost(t) => Some(t),
+            Check::AtMostOrShare { limit, share, of } => Some(
+                eval.get(of)
+                    .filter(|s| s.is_finite())
+                    .map_or(limit, |s| limit.max(share * s)),
+            ),
+            _ => None,
+        }
+    }
+
     /// The threshold as a number for figures (`None` for counts against the truth).
     pub fn line(&self) -> Option<f64> {
         match self.check {
             Check::AtMost(t) | Check::AtLeast(t) => Some(t),
+            Check::AtMostOrShare { limit, .. } => Some(limit),
             Check::Equals(_) => None,
             Check::IsTrue => Some(1.0),
         }
@@ -544,6 +610,9 @@ impl Threshold {
     pub fn describe(&self) -> String {
         match self.check {
             Check::AtMost(t) => format!("{} ≤ {t}", self.key),
+            Check::AtMostOrShare { limit, share, of } => {
+                format!("{} ≤ max({limit}, {share} × {of})", self.key)
+            }
             Check::AtLeast(t) => format!("{} ≥ {t}", self.key),
             Check::Equals(o) => format!("{} = {o}", self.key),
             Check::IsTrue => format!("{} = 1", self.key),
@@ -872,6 +941,212 @@ pub fn collect(out: &Path) -> Result<Summary, Error> {
     Ok(summary)
 }
 
+// ---------------------------------------------------------------- attribution
+
+/// The stages that have an oracle (`--oracle`), in pipeline order: the order in which
+/// [`attribute`] replaces them.
+pub const ORACLE_STAGES: [crate::StageName; 6] = [
+    crate::StageName::Rayspace,
+    crate::StageName::Segment,
+    crate::StageName::Rigid,
+    crate::StageName::Merge,
+    crate::StageName::Chain,
+    crate::StageName::Articulate,
+];
+
+/// Why one failed run failed: the first stage whose replacement by its oracle makes the run
+/// meet every threshold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Attribution {
+    /// The run's folder name.
+    pub run: String,
+    /// The thresholds the run fails as it is.
+    pub failed_checks: Vec<&'static str>,
+    /// The oracle runs tried, in order: the stage replaced, and the thresholds still failed
+    /// (`None` when that run gave no evaluation; its error then is in `errors`).
+    pub tried: Vec<(crate::StageName, Option<Vec<&'static str>>)>,
+    /// The earliest stage whose oracle makes the run pass; `None` when even the articulate
+    /// oracle (the true model) does not.
+    pub first_wrong: Option<crate::StageName>,
+    /// Errors of oracle runs, one line each.
+    pub errors: Vec<String>,
+}
+
+/// Copies the files of a run folder (not its figures or report) into `to`, so that an oracle
+/// run there finds the upstream stages cached.
+fn copy_run(from: &Path, to: &Path) -> Result<(), Error> {
+    std::fs::create_dir_all(to).map_err(io_error(to))?;
+    for entry in std::fs::read_dir(from).map_err(io_error(from))? {
+        let entry = entry.map_err(io_error(from))?;
+        let path = entry.path();
+        if path.is_file() && path.file_name().is_some_and(|n| n != "report.html") {
+            let dest = to.join(entry.file_name());
+            std::fs::copy(&path, &dest).map_err(io_error(&dest))?;
+        }
+    }
+    Ok(())
+}
+
+/// Attributes every failed run of a summary (a run with an evaluation that misses a
+/// threshold): for each stage of [`ORACLE_STAGES`] in order, a copy of the run folder is rerun
+/// with that stage replaced by its oracle (`DIR/attribution/<run>/oracle=<stage>/`, so the
+/// stages before it come from the cache and a second call only reads the results), until the
+/// run passes. `jobs` failed runs are attributed at once; `on_done(attribution, done, total)`
+/// is called as each finishes. Writes `DIR/attribution.csv` and returns the attributions in
+/// summary order.
+pub fn attribute(
+    out: &Path,
+    summary: &Summary,
+    jobs: usize,
+    on_done: &(dyn Fn(&Attribution, usize, usize) + Sync),
+) -> Result<Vec<Attribution>, Error> {
+    let plans: BTreeMap<String, PlannedRun> = summary
+        .sweep
+        .plan()?
+        .into_iter()
+        .map(|r| (r.name.clone(), r))
+        .collect();
+    let failed: Vec<(&RunResult, &PlannedRun)> = summary
+        .rows
+        .iter()
+        .filter(|r| r.pass() == Some(false))
+        .filter_map(|r| plans.get(&r.name).map(|p| (r, p)))
+        .collect();
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Attribution>>> = Mutex::new(vec![None; failed.len()]);
+    let first_error: Mutex<Option<Error>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, failed.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some((row, plan)) = failed.get(i) else {
+                        break;
+                    };
+                    match attribute_one(out, row, plan) {
+                        Ok(a) => {
+                            let done = finished.fetch_add(1, Ordering::SeqCst) + 1;
+                            on_done(&a, done, failed.len());
+                            if let Ok(mut r) = results.lock() {
+                                r[i] = Some(a);
+                            }
+                        }
+                        Err(e) => {
+                            if let Ok(mut f) = first_error.lock() {
+                                f.get_or_insert(e);
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error
+        .into_inner()
+        .map_err(|_| Error::Internal("an attribution worker panicked"))?
+    {
+        return Err(e);
+    }
+    let results: Vec<Attribution> = results
+        .into_inner()
+        .map_err(|_| Error::Internal("an attribution worker panicked"))?
+        .into_iter()
+        .flatten()
+        .collect();
+    asfm_io::atomic_write(
+        &out.join("attribution.csv"),
+        attribution_csv(&results).as_bytes(),
+    )?;
+    Ok(results)
+}
+
+fn attribute_one(out: &Path, row: &RunResult, plan: &PlannedRun) -> Result<Attribution, Error> {
+    let mut a = Attribution {
+        run: row.name.clone(),
+        failed_checks: row.failed_checks().unwrap_or_default(),
+        tried: vec![],
+        first_wrong: None,
+        errors: vec![],
+    };
+    let source = run_dir(out, &row.name);
+    for stage in ORACLE_STAGES {
+        let dir = out
+            .join("attribution")
+            .join(&row.name)
+            .join(format!("oracle={stage}"));
+        if !dir.join("manifest.json").exists() {
+            copy_run(&source, &dir)?;
+        }
+        let options = RunOptions {
+            out: dir,
+            oracles: vec![stage],
+            ..Default::default()
+        };
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            crate::run(&plan.config, &options, &Silent)
+        }));
+        let checks = match result {
+            Ok(Ok(report)) => report.evaluation.map(|e| {
+                THRESHOLDS
+                    .iter()
+                    .filter(|t| !t.passes(&e))
+                    .map(|t| t.key)
+                    .collect::<Vec<_>>()
+            }),
+            Ok(Err(e)) => {
+                a.errors.push(format!("oracle {stage}: {e}"));
+                None
+            }
+            Err(_) => {
+                a.errors.push(format!("oracle {stage}: the run panicked"));
+                None
+            }
+        };
+        let pass = checks.as_ref().is_some_and(|c| c.is_empty());
+        a.tried.push((stage, checks));
+        if pass {
+            a.first_wrong = Some(stage);
+            break;
+        }
+    }
+    Ok(a)
+}
+
+/// attribution.csv: run, failed_checks, first_wrong (`none` when even the true model fails),
+/// then for each oracle tried the thresholds it still fails (`pass`, or `error`).
+pub fn attribution_csv(results: &[Attribution]) -> String {
+    let mut out = String::from("run,failed_checks,first_wrong");
+    for s in ORACLE_STAGES {
+        out.push_str(&format!(",oracle_{s}"));
+    }
+    out.push('\n');
+    for a in results {
+        let mut cells = vec![
+            a.run.clone(),
+            a.failed_checks.join(";"),
+            a.first_wrong.map_or("none".into(), |s| s.to_string()),
+        ];
+        for s in ORACLE_STAGES {
+            cells.push(match a.tried.iter().find(|(t, _)| *t == s) {
+                None => String::new(),
+                Some((_, None)) => "error".into(),
+                Some((_, Some(c))) if c.is_empty() => "pass".into(),
+                Some((_, Some(c))) => c.join(";"),
+            });
+        }
+        out.push_str(
+            &cells
+                .iter()
+                .map(|c| csv_field(c))
+                .collect::<Vec<_>>()
+                .join(","),
+        );
+        out.push('\n');
+    }
+    out
+}
+
 // ---------------------------------------------------------------- the summary
 
 /// The result of a sweep: one row per run.
@@ -1035,6 +1310,9 @@ impl Summary {
             .map_err(|_| Error::Internal("the summary does not serialize"))?;
         json.push(b'\n');
         asfm_io::atomic_write(&out.join("summary.json"), &json)?;
+        if let Some(csv) = self.per_value_csv("sim.satellite_seed") {
+            asfm_io::atomic_write(&out.join("per_satellite.csv"), csv.as_bytes())?;
+        }
         let figures = self.figures()?;
         let dir = out.join("figures");
         let mut written = Vec::new();
@@ -1050,6 +1328,42 @@ impl Summary {
         let index = crate::report::sweep_index_html(self, &written)?;
         asfm_io::atomic_write(&out.join("index.html"), index.as_bytes())?;
         Ok(written)
+    }
+
+    /// One CSV line per value of the axis `key` (`sim.satellite_seed`: the score per
+    /// satellite): the value, its runs, how many have an evaluation and pass, the mean and the
+    /// least score, and the truth's parts and moving joints (of its first evaluated run).
+    /// `None` when no axis has that key.
+    pub fn per_value_csv(&self, key: &str) -> Option<String> {
+        let axis = self.sweep.axes.iter().position(|a| a.key == key)?;
+        let mut out = format!(
+            "{},runs,evaluated,passed,mean_score,min_score,parts_truth,joints_truth\n",
+            self.sweep.axes[axis].leaf()
+        );
+        for v in &self.sweep.axes[axis].values {
+            let rows: Vec<&RunResult> = self
+                .rows
+                .iter()
+                .filter(|r| r.values.get(axis) == Some(v))
+                .collect();
+            let scores: Vec<f64> = rows.iter().filter_map(|r| r.score()).collect();
+            let passed = rows.iter().filter(|r| r.pass() == Some(true)).count();
+            let first = rows.iter().find_map(|r| r.evaluation.as_ref());
+            let mean =
+                (!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64);
+            let min = scores.iter().copied().reduce(f64::min);
+            out.push_str(&format!(
+                "{},{},{},{passed},{},{},{},{}\n",
+                csv_field(&value_text(v)),
+                rows.len(),
+                scores.len(),
+                mean.map_or(String::new(), |m| format!("{m:.4}")),
+                min.map_or(String::new(), |m| format!("{m:.4}")),
+                opt(first.and_then(|e| e.get("segmentation.parts_truth"))),
+                opt(first.and_then(|e| e.get("chain.joints_truth"))),
+            ));
+        }
+        Some(out)
     }
 
     /// The runs that pass, and the number with an evaluation.

@@ -44,6 +44,7 @@
 #![deny(missing_docs)]
 
 pub mod defects;
+pub mod generator;
 pub mod hand;
 pub mod params;
 pub mod points;
@@ -53,8 +54,8 @@ pub mod summary;
 pub mod visibility;
 
 pub use params::{
-    BoxSpec, CameraKnowledge, ComponentSpec, JointSpec, Params, PoseErrorKind, Projection, Route,
-    Satellite,
+    BoxSpec, CameraKnowledge, ComponentSpec, JointSpec, JointType, Params, PoseErrorKind, Profile,
+    Projection, Route, Satellite,
 };
 pub use summary::{PartVisibility, SimSummary, summary};
 
@@ -103,6 +104,14 @@ pub enum Error {
         /// The field path, e.g. `frames` or `satellite.joints[2].axis`.
         field: String,
         /// What is wrong.
+        problem: String,
+    },
+    /// The random satellite could not be drawn within its bounded retries.
+    #[error("sim: satellite_seed {seed}: {problem}")]
+    Generator {
+        /// The satellite seed.
+        seed: u64,
+        /// What failed.
         problem: String,
     },
     /// The route puts the camera where no pose can be built.
@@ -424,7 +433,10 @@ fn build_truth(
                 name: js.name.clone(),
                 parent_component: js.parent,
                 child_component: js.child,
-                kind: JointKind::Revolute,
+                kind: match js.kind {
+                    JointType::Revolute => JointKind::Revolute,
+                    JointType::Prismatic => JointKind::Prismatic,
+                },
                 axis_in_parent: (part_from_parent.rotation * axis).normalize(),
                 location_in_parent: part_from_parent * P3::from(js.location),
                 angles: kin.angles[j].clone(),

@@ -97,7 +97,104 @@ pub struct ComponentSpec {
     pub density: f64,
 }
 
-/// One joint between two components: a rotation about a fixed axis line.
+/// What a joint does to its child.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum JointType {
+    /// A rotation about the axis line (the seed's only type); values in radians.
+    #[default]
+    Revolute,
+    /// A translation along the axis direction; values in model units (the line's location
+    /// is not used). Only the generator's `prismatic_probability` makes them by default.
+    Prismatic,
+}
+
+impl JointType {
+    fn is_revolute(&self) -> bool {
+        *self == JointType::Revolute
+    }
+}
+
+/// How a joint's value goes from `start_rad` to `end_rad` over the pass. Each profile is a
+/// function u(s) of the pass fraction s = f / (F − 1) in [0, 1] with values in [0, 1]; the
+/// joint value is `start + (end − start) · u(s)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Profile {
+    /// u = s: constant rate from the first frame to the last (the seed's schedules).
+    #[default]
+    Linear,
+    /// u = ½ (1 − cos(2π · cycles · s + phase_rad)): back and forth between the limits
+    /// `start_rad` and `end_rad` (which are then the limits, not the first and last values
+    /// unless the phase is 0).
+    Sinusoid {
+        /// Periods over the pass, in (0, 50]; ≥ 1 visits both limits whatever the phase.
+        cycles: f64,
+        /// Phase, radians (finite).
+        phase_rad: f64,
+    },
+    /// Stop and go: the pass is cut into `segments` equal pieces; in each the joint moves at
+    /// a constant rate for the first `duty` fraction and is held still for the rest, so u
+    /// climbs from 0 to 1 in `segments` steps.
+    StopAndGo {
+        /// Number of move-then-hold pieces, in [1, 100].
+        segments: u32,
+        /// Moving fraction of each piece, in (0, 1].
+        duty: f64,
+    },
+    /// Moves at a constant rate only for s in [from, to], held at `start` before and at `end`
+    /// after.
+    Window {
+        /// Pass fraction at which the motion starts, in [0, 1).
+        from: f64,
+        /// Pass fraction at which it stops, in (from, 1].
+        to: f64,
+    },
+}
+
+impl Profile {
+    fn is_linear(&self) -> bool {
+        *self == Profile::Linear
+    }
+
+    /// u(s) in [0, 1] for the pass fraction s in [0, 1] (clamped).
+    pub fn fraction(&self, s: f64) -> f64 {
+        let s = s.clamp(0.0, 1.0);
+        match *self {
+            Profile::Linear => s,
+            Profile::Sinusoid { cycles, phase_rad } => {
+                0.5 * (1.0 - (2.0 * std::f64::consts::PI * cycles * s + phase_rad).cos())
+            }
+            Profile::StopAndGo { segments, duty } => {
+                let n = f64::from(segments.max(1));
+                let x = s * n;
+                let k = x.floor().min(n - 1.0);
+                let moved = ((x - k) / duty).min(1.0);
+                ((k + moved) / n).clamp(0.0, 1.0)
+            }
+            Profile::Window { from, to } => {
+                if to > from {
+                    ((s - from) / (to - from)).clamp(0.0, 1.0)
+                } else {
+                    f64::from(u8::from(s >= from))
+                }
+            }
+        }
+    }
+
+    /// The profile's name (`linear`, `sinusoid`, `stop_and_go`, `window`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Profile::Linear => "linear",
+            Profile::Sinusoid { .. } => "sinusoid",
+            Profile::StopAndGo { .. } => "stop_and_go",
+            Profile::Window { .. } => "window",
+        }
+    }
+}
+
+/// One joint between two components: a rotation about a fixed axis line (or, for a
+/// prismatic joint, a translation along its direction).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointSpec {
@@ -111,17 +208,30 @@ pub struct JointSpec {
     pub axis: [f64; 3],
     /// A point on the axis in the parent component frame, model units.
     pub location: [f64; 3],
-    /// Angle at the first frame, radians.
+    /// Value at the first frame: radians (model units for a prismatic joint).
     pub start_rad: f64,
-    /// Angle at the last frame, radians; the angle goes linearly in the frame index. A joint
-    /// with `start_rad == end_rad` is fixed: its two components form one effective part.
+    /// Value at the last frame: radians (model units for a prismatic joint); the value goes
+    /// from `start_rad` to `end_rad` as `profile` says. A joint with `start_rad == end_rad` is
+    /// fixed: its two components form one effective part.
     pub end_rad: f64,
+    /// Revolute (default) or prismatic. Omitted from the TOML when revolute.
+    #[serde(default, skip_serializing_if = "JointType::is_revolute")]
+    pub kind: JointType,
+    /// How the value goes from start to end over the pass. Default `linear` in the frame
+    /// index (omitted from the TOML when linear).
+    #[serde(default, skip_serializing_if = "Profile::is_linear")]
+    pub profile: Profile,
 }
 
 impl JointSpec {
     /// Whether the joint moves over the route.
     pub fn moving(&self) -> bool {
         self.start_rad != self.end_rad
+    }
+
+    /// The joint value at pass fraction s in [0, 1].
+    pub fn value_at(&self, s: f64) -> f64 {
+        self.start_rad + (self.end_rad - self.start_rad) * self.profile.fraction(s)
     }
 }
 
@@ -163,6 +273,8 @@ fn joint(
         location,
         start_rad: -range,
         end_rad: range,
+        kind: JointType::Revolute,
+        profile: Profile::Linear,
     }
 }
 
@@ -207,8 +319,13 @@ impl Default for Satellite {
 
 /// Parameters of the sim stage. Param names used by the CLI contract: `route`, `theta_deg`,
 /// `completion`, `frames`, `points`, `noise_px`, `outlier_fraction`, `seed`.
+///
+/// Deserializing accepts `satellite = "random"` (a satellite drawn by
+/// [`crate::generator::random_satellite`] from `satellite_seed`) and `satellite = "nominal"`
+/// beside an explicit table; the params then hold the drawn satellite, so they serialize
+/// (and key the cache) as the explicit satellite.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(try_from = "RawParams")]
 pub struct Params {
     /// Inspection route, `nmc` or `flyby`. Default `nmc`.
     pub route: Route,
@@ -299,7 +416,15 @@ pub struct Params {
     /// and 0.02 at 88°).
     pub fade_width_deg: f64,
     /// The satellite: components, joints and joint schedules. Default [`Satellite::nominal`].
+    /// In a params file also `"nominal"` or `"random"` (drawn from `satellite_seed`).
     pub satellite: Satellite,
+    /// Seed of the random satellite (`satellite = "random"`), any u64; read only when the
+    /// satellite is drawn. Default 1.
+    pub satellite_seed: u64,
+    /// Probability that a random satellite's arm joint is prismatic instead of revolute, in
+    /// [0, 1]; read only when the satellite is drawn. Default 0 (docs/method/sim.md: the
+    /// stages after sim model revolute joints and the thresholds are angles).
+    pub prismatic_probability: f64,
     /// Whether the observations carry the cameras, `known` or `unknown`. Default `known`.
     pub camera: CameraKnowledge,
     /// `perspective` (the pinhole camera) or `affine` (weak perspective). Default
@@ -341,9 +466,182 @@ impl Default for Params {
             fade_center_deg: 80.0,
             fade_width_deg: 4.0,
             satellite: Satellite::nominal(),
+            satellite_seed: 1,
+            prismatic_probability: 0.0,
             camera: CameraKnowledge::Known,
             projection: Projection::Perspective,
         }
+    }
+}
+
+/// How a params file names the satellite: a table, or `"nominal"` / `"random"`.
+#[derive(Debug, Clone, PartialEq)]
+enum SatelliteChoice {
+    /// An explicit table (or `"nominal"`).
+    Explicit(Satellite),
+    /// `"random"`: drawn from `satellite_seed`.
+    Random,
+}
+
+impl<'de> Deserialize<'de> for SatelliteChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = SatelliteChoice;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"random\", \"nominal\" or a table of components and joints")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+                match v {
+                    "random" => Ok(SatelliteChoice::Random),
+                    "nominal" => Ok(SatelliteChoice::Explicit(Satellite::nominal())),
+                    other => Err(E::custom(format!(
+                        "satellite `{other}`: expected \"random\", \"nominal\" or a table"
+                    ))),
+                }
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<Self::Value, A::Error> {
+                Satellite::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(SatelliteChoice::Explicit)
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
+/// The params as a file gives them (the satellite possibly still to draw).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawParams {
+    route: Route,
+    theta_deg: f64,
+    completion: f64,
+    frames: usize,
+    points: usize,
+    noise_px: f64,
+    outlier_fraction: f64,
+    seed: u64,
+    slide_fraction: f64,
+    drift_fraction: f64,
+    drift_px: f64,
+    redetect: bool,
+    pose_noise_deg: f64,
+    pose_noise_units: f64,
+    pose_error_kind: PoseErrorKind,
+    pose_drift_deg: f64,
+    pose_drift_units: f64,
+    nmc_semi_minor: f64,
+    nmc_phase_deg: f64,
+    cross_track: f64,
+    cross_track_phase_deg: f64,
+    flyby_range: f64,
+    flyby_half_length: f64,
+    flyby_duration_s: f64,
+    look_at: [f64; 3],
+    focal_px: f64,
+    image_width: u32,
+    image_height: u32,
+    fade_center_deg: f64,
+    fade_width_deg: f64,
+    satellite: SatelliteChoice,
+    satellite_seed: u64,
+    prismatic_probability: f64,
+    camera: CameraKnowledge,
+    projection: Projection,
+}
+
+impl Default for RawParams {
+    fn default() -> Self {
+        let d = Params::default();
+        Self {
+            satellite: SatelliteChoice::Explicit(d.satellite),
+            route: d.route,
+            theta_deg: d.theta_deg,
+            completion: d.completion,
+            frames: d.frames,
+            points: d.points,
+            noise_px: d.noise_px,
+            outlier_fraction: d.outlier_fraction,
+            seed: d.seed,
+            slide_fraction: d.slide_fraction,
+            drift_fraction: d.drift_fraction,
+            drift_px: d.drift_px,
+            redetect: d.redetect,
+            pose_noise_deg: d.pose_noise_deg,
+            pose_noise_units: d.pose_noise_units,
+            pose_error_kind: d.pose_error_kind,
+            pose_drift_deg: d.pose_drift_deg,
+            pose_drift_units: d.pose_drift_units,
+            nmc_semi_minor: d.nmc_semi_minor,
+            nmc_phase_deg: d.nmc_phase_deg,
+            cross_track: d.cross_track,
+            cross_track_phase_deg: d.cross_track_phase_deg,
+            flyby_range: d.flyby_range,
+            flyby_half_length: d.flyby_half_length,
+            flyby_duration_s: d.flyby_duration_s,
+            look_at: d.look_at,
+            focal_px: d.focal_px,
+            image_width: d.image_width,
+            image_height: d.image_height,
+            fade_center_deg: d.fade_center_deg,
+            fade_width_deg: d.fade_width_deg,
+            satellite_seed: d.satellite_seed,
+            prismatic_probability: d.prismatic_probability,
+            camera: d.camera,
+            projection: d.projection,
+        }
+    }
+}
+
+impl TryFrom<RawParams> for Params {
+    type Error = Error;
+
+    fn try_from(raw: RawParams) -> Result<Self, Error> {
+        let mut params = Params {
+            satellite: Satellite::nominal(),
+            route: raw.route,
+            theta_deg: raw.theta_deg,
+            completion: raw.completion,
+            frames: raw.frames,
+            points: raw.points,
+            noise_px: raw.noise_px,
+            outlier_fraction: raw.outlier_fraction,
+            seed: raw.seed,
+            slide_fraction: raw.slide_fraction,
+            drift_fraction: raw.drift_fraction,
+            drift_px: raw.drift_px,
+            redetect: raw.redetect,
+            pose_noise_deg: raw.pose_noise_deg,
+            pose_noise_units: raw.pose_noise_units,
+            pose_error_kind: raw.pose_error_kind,
+            pose_drift_deg: raw.pose_drift_deg,
+            pose_drift_units: raw.pose_drift_units,
+            nmc_semi_minor: raw.nmc_semi_minor,
+            nmc_phase_deg: raw.nmc_phase_deg,
+            cross_track: raw.cross_track,
+            cross_track_phase_deg: raw.cross_track_phase_deg,
+            flyby_range: raw.flyby_range,
+            flyby_half_length: raw.flyby_half_length,
+            flyby_duration_s: raw.flyby_duration_s,
+            look_at: raw.look_at,
+            focal_px: raw.focal_px,
+            image_width: raw.image_width,
+            image_height: raw.image_height,
+            fade_center_deg: raw.fade_center_deg,
+            fade_width_deg: raw.fade_width_deg,
+            satellite_seed: raw.satellite_seed,
+            prismatic_probability: raw.prismatic_probability,
+            camera: raw.camera,
+            projection: raw.projection,
+        };
+        params.satellite = match raw.satellite {
+            SatelliteChoice::Explicit(sat) => sat,
+            SatelliteChoice::Random => crate::generator::random_satellite(&params)?,
+        };
+        Ok(params)
     }
 }
 
@@ -493,6 +791,13 @@ impl Params {
             ));
         }
         positive("fade_width_deg", self.fade_width_deg)?;
+        finite_in(
+            "prismatic_probability",
+            self.prismatic_probability,
+            0.0,
+            1.0,
+            "in [0, 1]",
+        )?;
         self.validate_satellite()
     }
 
@@ -571,6 +876,37 @@ impl Params {
             }
             finite_in(&f("start_rad"), jt.start_rad, -1e3, 1e3, "a finite angle")?;
             finite_in(&f("end_rad"), jt.end_rad, -1e3, 1e3, "a finite angle")?;
+            match jt.profile {
+                Profile::Linear => {}
+                Profile::Sinusoid { cycles, phase_rad } => {
+                    finite_in(&f("profile.cycles"), cycles, 1e-9, 50.0, "in (0, 50]")?;
+                    finite_in(
+                        &f("profile.phase_rad"),
+                        phase_rad,
+                        -1e3,
+                        1e3,
+                        "a finite angle",
+                    )?;
+                }
+                Profile::StopAndGo { segments, duty } => {
+                    if !(1..=100).contains(&segments) {
+                        return Err(bad(
+                            f("profile.segments"),
+                            format!("must be in [1, 100], is {segments}"),
+                        ));
+                    }
+                    finite_in(&f("profile.duty"), duty, 1e-9, 1.0, "in (0, 1]")?;
+                }
+                Profile::Window { from, to } => {
+                    finite_in(&f("profile.from"), from, 0.0, 1.0, "in [0, 1)")?;
+                    if !(to.is_finite() && to > from && to <= 1.0) {
+                        return Err(bad(
+                            f("profile.to"),
+                            format!("must be in (from = {from}, 1], is {to}"),
+                        ));
+                    }
+                }
+            }
         }
         Ok(())
     }

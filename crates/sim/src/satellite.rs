@@ -6,7 +6,7 @@
 //! T(−location)`. Components joined by a fixed joint form one effective part whose frame is
 //! the frame of its first (root-most) component.
 
-use crate::{Error, Params, Satellite};
+use crate::{Error, JointSpec, JointType, Params, Satellite};
 use asfm_types::geom::{Iso3, P3, Rot3, V3};
 use nalgebra::{Translation3, Unit};
 
@@ -140,22 +140,36 @@ pub struct Kinematics {
     pub occluders_in_comp: Vec<Occluder>,
 }
 
-/// The angle of joint `j` at frame `f`: linear in the frame index from `start_rad` (frame 0)
-/// to `end_rad` (frame F − 1); the start angle when F = 1.
+/// The value (angle, or offset of a prismatic joint) of joint `j` at frame `f`: its profile
+/// at the pass fraction s = f / (F − 1) (linear in the frame index from `start_rad` at frame 0
+/// to `end_rad` at frame F − 1 by default); s = 0 when F = 1.
 pub fn joint_angle(sat: &Satellite, j: usize, f: usize, frames: usize) -> f64 {
     let js = &sat.joints[j];
     if frames <= 1 {
-        return js.start_rad;
+        return js.value_at(0.0);
     }
     let s = f as f64 / (frames - 1) as f64;
-    js.start_rad + (js.end_rad - js.start_rad) * s
+    js.value_at(s)
 }
 
-/// The transform a joint applies to its child, in the parent frame, at `angle`.
+/// The transform a revolute joint applies to its child, in the parent frame, at `angle`.
 pub fn joint_motion(axis: &[f64; 3], location: &[f64; 3], angle: f64) -> Iso3 {
     let loc = V3::from(*location);
     let rot = Rot3::from_axis_angle(&Unit::new_normalize(V3::from(*axis)), angle);
     Translation3::from(loc) * rot * Translation3::from(-loc)
+}
+
+/// The transform joint `js` applies to its child, in the parent frame, at `value`: a
+/// rotation about its axis line ([`joint_motion`]) or a translation by `value` along its
+/// axis (prismatic).
+pub fn spec_motion(js: &JointSpec, value: f64) -> Iso3 {
+    match js.kind {
+        JointType::Revolute => joint_motion(&js.axis, &js.location, value),
+        JointType::Prismatic => Iso3::from_parts(
+            Translation3::from(V3::from(js.axis).normalize() * value),
+            Rot3::identity(),
+        ),
+    }
 }
 
 impl Kinematics {
@@ -183,8 +197,7 @@ impl Kinematics {
                 // Components are ordered so that every parent comes before its child.
                 for c in 1..n {
                     let js = &sat.joints[joint_of[c]];
-                    poses[c] = poses[js.parent]
-                        * joint_motion(&js.axis, &js.location, angles[joint_of[c]][f]);
+                    poses[c] = poses[js.parent] * spec_motion(js, angles[joint_of[c]][f]);
                 }
                 poses
             })

@@ -141,6 +141,8 @@ fn a_plate_in_front_occludes_and_shadows_the_body_in_the_full_run() {
             location: [-3.0, 0.0, 0.0],
             start_rad: 0.0,
             end_rad: 0.0,
+            kind: asfm_sim::JointType::Revolute,
+            profile: asfm_sim::Profile::Linear,
         }],
     };
     let params = Params {
