@@ -2143,6 +2143,140 @@ values = [-30, 0.5, 30]
     }
 
     #[test]
+    fn the_generalization_preset_has_its_120_runs_theta_slowest() {
+        let runs = Sweep::preset("generalization").unwrap().plan().unwrap();
+        assert_eq!(runs.len(), 2 * 30 * 2);
+        let mut seen = std::collections::BTreeSet::new();
+        for r in &runs {
+            let s = &r.config.sim;
+            assert!([0.0, 30.0].contains(&s.theta_deg), "{}", r.name);
+            assert!((1..=30).contains(&s.satellite_seed), "{}", r.name);
+            // The satellite is the seed's random one, everything else the defaults.
+            let mut d = asfm_sim::Params {
+                route: s.route,
+                theta_deg: s.theta_deg,
+                satellite_seed: s.satellite_seed,
+                ..Default::default()
+            };
+            d.satellite = asfm_sim::generator::random_satellite(&d).unwrap();
+            assert_eq!(*s, d, "{}", r.name);
+            assert_ne!(s.satellite, asfm_sim::Satellite::nominal(), "{}", r.name);
+            seen.insert((s.route.name(), s.satellite_seed, s.theta_deg as i64));
+        }
+        assert_eq!(seen.len(), 120, "every combination once");
+        assert_eq!(runs[0].name, "theta_deg=0+satellite_seed=1+route=nmc");
+        assert_eq!(runs[1].name, "theta_deg=0+satellite_seed=1+route=flyby");
+        // The θ = 0 half comes first, seeds 1-15 (the tuned half) first within it.
+        assert!(runs[..60].iter().all(|r| r.config.sim.theta_deg == 0.0));
+        assert!(runs[..30].iter().all(|r| r.config.sim.satellite_seed <= 15));
+        assert_eq!(runs[119].name, "theta_deg=30+satellite_seed=30+route=flyby");
+        assert_eq!(
+            runs[119].config.segment.k,
+            asfm_segment::SegmentCount::Fixed(10)
+        );
+    }
+
+    /// The generalization preset's first two rows (random satellite 1 on both routes at
+    /// θ = 0) on a reduced scene, through the sweep runner, with the per-satellite table.
+    #[test]
+    #[ignore = "a minute or more; run with --release -- --ignored"]
+    fn the_generalization_preset_first_rows_run() {
+        let mut sweep = Sweep::preset("generalization").unwrap();
+        for axis in sweep.axes.iter_mut() {
+            if axis.key != "sim.route" {
+                axis.values.truncate(1);
+            }
+        }
+        sweep.sets = vec!["sim.points=800".into(), "sim.frames=40".into()];
+        let planned = sweep.plan().unwrap();
+        let full = Sweep::preset("generalization").unwrap().plan().unwrap();
+        assert_eq!(planned.len(), 2);
+        for (a, b) in planned.iter().zip(&full) {
+            assert_eq!(a.name, b.name);
+            assert_eq!(a.config.sim.satellite, b.config.sim.satellite);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let options = SweepOptions {
+            out: dir.path().join("generalization"),
+            jobs: 1,
+        };
+        let summary = run_sweep(&sweep, &options, &|_, _, _| {}).unwrap();
+        assert_eq!(summary.rows.len(), 2);
+        for row in &summary.rows {
+            assert_eq!(row.status, RunStatus::Ran, "{}: {:?}", row.name, row.error);
+            let e = row.evaluation.as_ref().unwrap();
+            assert!(e.get("reconstruction.scene_size").is_some_and(|s| s > 3.0));
+        }
+        let per = std::fs::read_to_string(options.out.join("per_satellite.csv")).unwrap();
+        assert!(
+            per.starts_with("satellite_seed,runs,evaluated,passed"),
+            "{per}"
+        );
+        assert!(per.lines().nth(1).unwrap().starts_with("1,2,2,"), "{per}");
+    }
+
+    #[test]
+    fn ej_passes_at_the_larger_of_its_limit_and_one_percent_of_the_size() {
+        let ej = THRESHOLDS
+            .iter()
+            .find(|t| t.key == "joints.location_error")
+            .unwrap();
+        let with = |e: f64, size: Option<f64>| {
+            let mut pairs = vec![("joints.location_error", e)];
+            if let Some(s) = size {
+                pairs.push(("reconstruction.scene_size", s));
+            }
+            eval(&pairs)
+        };
+        // The nominal satellite (size 10): 0.1 either way.
+        assert!(ej.passes(&with(0.1, Some(10.0))) && !ej.passes(&with(0.11, Some(10.0))));
+        // A 15-unit satellite passes up to 0.15; a small one still at 0.1.
+        assert!(ej.passes(&with(0.149, Some(15.0))) && !ej.passes(&with(0.151, Some(15.0))));
+        assert!(ej.passes(&with(0.1, Some(4.0))) && !ej.passes(&with(0.101, Some(4.0))));
+        assert!(ej.passes(&with(0.1, None)) && !ej.passes(&with(0.101, None)));
+        assert!((ej.score(&with(0.15, Some(15.0))) - 0.5).abs() < 1e-12);
+        assert!(
+            ej.describe()
+                .contains("max(0.1, 0.01 × reconstruction.scene_size)")
+        );
+    }
+
+    #[test]
+    fn the_attribution_csv_names_the_first_wrong_stage() {
+        use crate::StageName::*;
+        let a = Attribution {
+            run: "r".into(),
+            failed_checks: vec!["segmentation.parts_found"],
+            tried: vec![
+                (Rayspace, Some(vec!["segmentation.parts_found"])),
+                (Segment, Some(vec![])),
+            ],
+            first_wrong: Some(Segment),
+            errors: vec![],
+        };
+        let b = Attribution {
+            run: "s".into(),
+            failed_checks: vec!["workspace.pgc"],
+            tried: ORACLE_STAGES.iter().map(|&s| (s, None)).collect(),
+            first_wrong: None,
+            errors: vec!["x".into()],
+        };
+        let csv = attribution_csv(&[a, b]);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert!(
+            lines[0].starts_with("run,failed_checks,first_wrong,oracle_rayspace,oracle_segment")
+        );
+        assert_eq!(
+            lines[1],
+            "r,segmentation.parts_found,segment,segmentation.parts_found,pass,,,,"
+        );
+        assert_eq!(
+            lines[2],
+            "s,workspace.pgc,none,error,error,error,error,error,error"
+        );
+    }
+
+    #[test]
     fn bad_sweeps_name_the_problem() {
         let e = |t: &str| Sweep::parse(t, "f.toml").unwrap_err().to_string();
         assert!(
