@@ -90,3 +90,39 @@ fn reduced_satellite_with_gross_outliers_and_unknown_noise() {
     assert!(f("joints", "axis_error_deg") <= 2.0, "{e:#}");
     assert!(f("joints", "angle_range_error_deg") <= 2.0, "{e:#}");
 }
+
+/// One reduced random satellite end to end (issue 22): `sim.satellite = "random"`, seed 3 (a
+/// bus and a four-link arm, one joint fixed: 4 parts, 3 moving joints, no panel), the reduced
+/// scene's 800 points and 50 frames. The method is not tuned on the family yet, so this pins
+/// that the family runs through every stage to a complete evaluation scored against its own
+/// truth (the generated satellite's parts, joints and size), not the thresholds.
+#[test]
+fn a_reduced_random_satellite_runs_end_to_end() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let out = dir.path().join("run");
+    let out_arg = out.to_string_lossy();
+    let mut args = vec!["run", "-q", "--out", &out_arg];
+    args.extend(common::REDUCED_SCENE);
+    args.extend([
+        "--set",
+        "sim.satellite=random",
+        "--set",
+        "sim.satellite_seed=3",
+    ]);
+    common::ok(&args);
+    let e = common::valid_evaluation(&out.join("evaluation.json"));
+    assert_eq!(e["segmentation"]["parts_truth"], 4, "{e:#}");
+    assert_eq!(e["chain"]["joints_truth"], 3, "{e:#}");
+    let size = e["reconstruction"]["scene_size"].as_f64().unwrap_or(0.0);
+    assert!((5.0..12.0).contains(&size), "scene size {size}:\n{e:#}");
+    for (table, key) in [
+        ("segmentation", "misclassification"),
+        ("reconstruction", "e3d"),
+        ("workspace", "pgc"),
+    ] {
+        assert!(e[table][key].is_number(), "{table}.{key} missing:\n{e:#}");
+    }
+    // The run folder's config holds the drawn satellite, so it reruns without the generator.
+    let config = std::fs::read_to_string(out.join("config.toml")).expect("config.toml");
+    assert!(config.contains("arm_link_1") && config.contains("satellite_seed = 3"));
+}
