@@ -25,7 +25,12 @@
 //!   no gross outliers by default;
 //! - the fade `½ erfc((α − 80°)/(√2 · 4°))` of the camera and Sun incidence angles, multiplied,
 //!   against a per-point threshold uniform in (0, 1);
-//! - joint angles go linearly in the frame index from the first to the last frame.
+//! - joint angles go linearly in the frame index from the first to the last frame, unless a
+//!   joint's [`Profile`] says otherwise (sinusoid, stop-and-go, a window of the pass);
+//! - a family of random satellites ([`generator`], `satellite = "random"` with
+//!   `satellite_seed`): bus, 0-4 panels on 1- or 2-axis drives, an arm of 2-5 links, an
+//!   azimuth-elevation dish, a hinged boom, tilted axes, fixed joints, checked against
+//!   collisions and the field of view.
 //!
 //! **Determinism.** Points and thresholds come from ChaCha8 stream 0 of `seed`; the noise and
 //! outliers of frame f from stream f + 1, so frames run in parallel (rayon) and the output is
