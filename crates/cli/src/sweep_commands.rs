@@ -29,6 +29,11 @@ pub struct SweepArgs {
     /// DIR/attribution.csv; --jobs runs at once.
     #[arg(long, conflicts_with_all = ["emit_jobs", "print"])]
     pub attribute: bool,
+    /// With --attribute: start the oracle order at this stage (segment, rigid, merge, chain
+    /// or articulate), keeping the earlier stages as they ran. Writes
+    /// DIR/attribution_from_<stage>.csv.
+    #[arg(long, value_name = "STAGE", requires = "attribute")]
+    pub attribute_from: Option<String>,
     /// The sweep folder. Default: sweeps/<name>.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -56,7 +61,7 @@ pub fn sweep(args: SweepArgs, quiet: bool) -> Result<()> {
         let summary = sweep::collect(dir)
             .with_context(|| format!("{}: cannot collect the sweep", dir.display()))?;
         if args.attribute {
-            attribute(&summary, dir, usize::from(args.jobs), quiet)?;
+            attribute(&summary, dir, &args, quiet)?;
         }
         return report(&summary, dir, quiet);
     }
@@ -144,7 +149,7 @@ pub fn sweep(args: SweepArgs, quiet: bool) -> Result<()> {
     };
     let summary = sweep::run_sweep(&spec, &options, &progress)?;
     if args.attribute {
-        attribute(&summary, &out, usize::from(args.jobs), quiet)?;
+        attribute(&summary, &out, &args, quiet)?;
     }
     report(&summary, &out, quiet)
 }
@@ -153,9 +158,22 @@ pub fn sweep(args: SweepArgs, quiet: bool) -> Result<()> {
 fn attribute(
     summary: &sweep::Summary,
     out: &std::path::Path,
-    jobs: usize,
+    args: &SweepArgs,
     quiet: bool,
 ) -> Result<()> {
+    let from = match &args.attribute_from {
+        None => sweep::ORACLE_STAGES[0],
+        Some(name) => *sweep::ORACLE_STAGES
+            .iter()
+            .find(|s| s.to_string() == *name)
+            .with_context(|| {
+                format!(
+                    "--attribute-from {name}: not a stage with an oracle ({})",
+                    sweep::ORACLE_STAGES.map(|s| s.to_string()).join(", ")
+                )
+            })?,
+    };
+    let jobs = usize::from(args.jobs);
     let progress = |a: &sweep::Attribution, done: usize, total: usize| {
         if quiet {
             return;
@@ -170,7 +188,7 @@ fn attribute(
                 .map_or("none (even the true model fails)".into(), |s| s.to_string()),
         );
     };
-    let results = sweep::attribute(out, summary, jobs, &progress)?;
+    let results = sweep::attribute(out, summary, from, jobs, &progress)?;
     if !quiet {
         let mut by: std::collections::BTreeMap<String, usize> = Default::default();
         for a in &results {
@@ -181,7 +199,7 @@ fn attribute(
         for (stage, n) in by {
             println!("  {stage}: {n}");
         }
-        println!("attribution: {}", out.join("attribution.csv").display());
+        println!("attribution: {}", out.display());
     }
     Ok(())
 }

@@ -991,12 +991,15 @@ fn copy_run(from: &Path, to: &Path) -> Result<(), Error> {
 /// threshold): for each stage of [`ORACLE_STAGES`] in order, a copy of the run folder is rerun
 /// with that stage replaced by its oracle (`DIR/attribution/<run>/oracle=<stage>/`, so the
 /// stages before it come from the cache and a second call only reads the results), until the
-/// run passes. `jobs` failed runs are attributed at once; `on_done(attribution, done, total)`
-/// is called as each finishes. Writes `DIR/attribution.csv` and returns the attributions in
-/// summary order.
+/// run passes. `from` starts the order at a later stage (the oracles before it are not
+/// tried: with `segment`, "is segment or a later stage the first wrong one when rayspace is
+/// kept as it is"). `jobs` failed runs are attributed at once; `on_done(attribution, done,
+/// total)` is called as each finishes. Writes `DIR/attribution.csv` (from rayspace) or
+/// `DIR/attribution_from_<stage>.csv` and returns the attributions in summary order.
 pub fn attribute(
     out: &Path,
     summary: &Summary,
+    from: crate::StageName,
     jobs: usize,
     on_done: &(dyn Fn(&Attribution, usize, usize) + Sync),
 ) -> Result<Vec<Attribution>, Error> {
@@ -1024,7 +1027,7 @@ pub fn attribute(
                     let Some((row, plan)) = failed.get(i) else {
                         break;
                     };
-                    match attribute_one(out, row, plan) {
+                    match attribute_one(out, row, plan, from) {
                         Ok(a) => {
                             let done = finished.fetch_add(1, Ordering::SeqCst) + 1;
                             on_done(&a, done, failed.len());
@@ -1061,7 +1064,12 @@ pub fn attribute(
     Ok(results)
 }
 
-fn attribute_one(out: &Path, row: &RunResult, plan: &PlannedRun) -> Result<Attribution, Error> {
+fn attribute_one(
+    out: &Path,
+    row: &RunResult,
+    plan: &PlannedRun,
+    from: crate::StageName,
+) -> Result<Attribution, Error> {
     let mut a = Attribution {
         run: row.name.clone(),
         failed_checks: row.failed_checks().unwrap_or_default(),
@@ -1070,7 +1078,7 @@ fn attribute_one(out: &Path, row: &RunResult, plan: &PlannedRun) -> Result<Attri
         errors: vec![],
     };
     let source = run_dir(out, &row.name);
-    for stage in ORACLE_STAGES {
+    for stage in ORACLE_STAGES.into_iter().filter(|s| *s >= from) {
         let dir = out
             .join("attribution")
             .join(&row.name)
