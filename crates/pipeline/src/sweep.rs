@@ -1057,10 +1057,12 @@ pub fn attribute(
         .into_iter()
         .flatten()
         .collect();
-    asfm_io::atomic_write(
-        &out.join("attribution.csv"),
-        attribution_csv(&results).as_bytes(),
-    )?;
+    let name = if from == ORACLE_STAGES[0] {
+        "attribution.csv".to_string()
+    } else {
+        format!("attribution_from_{from}.csv")
+    };
+    asfm_io::atomic_write(&out.join(name), attribution_csv(&results).as_bytes())?;
     Ok(results)
 }
 
