@@ -52,7 +52,17 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// The built-in sweeps (`asfm sweep --preset NAME`).
-pub const PRESETS: [&str; 4] = ["illumination", "nmc-completion", "pose-noise", "robustness"];
+pub const PRESETS: [&str; 5] = [
+    "illumination",
+    "nmc-completion",
+    "pose-noise",
+    "robustness",
+    "generalization",
+];
+
+/// The satellite seeds of the `generalization` preset: 1-15 are the half parameters may be
+/// chosen on, 16-30 the held-back half (reported apart).
+pub const GENERALIZATION_SEEDS: std::ops::RangeInclusive<i64> = 1..=30;
 
 /// One swept parameter: a config key (`sim.theta_deg`, `segment.k`, any key `--set` takes)
 /// and its values, in order.
@@ -269,6 +279,27 @@ impl Sweep {
                     float_axis("sim.slide_fraction", &[0.0, 0.05]),
                 ],
             },
+            "generalization" => {
+                let mut sim = toml::Table::new();
+                sim.insert("satellite".into(), toml::Value::String("random".into()));
+                let mut base = toml::Table::new();
+                base.insert("sim".into(), toml::Value::Table(sim));
+                Sweep {
+                    name: "generalization".into(),
+                    description: "Issue 22: 30 random satellites (sim.satellite = \"random\", \
+                                  satellite_seed 1-30; 1-15 the tuned half, 16-30 held back) \
+                                  × NMC and fly-by × θ ∈ {0°, 30°} (120 runs), θ slowest so \
+                                  that the θ = 0 runs come first."
+                        .into(),
+                    sets: vec![],
+                    base,
+                    axes: vec![
+                        int_axis("sim.theta_deg", [0, 30]),
+                        int_axis("sim.satellite_seed", GENERALIZATION_SEEDS),
+                        route_axis(),
+                    ],
+                }
+            }
             other => {
                 return Err(Error::Usage(format!(
                     "no preset `{other}`; the presets are {}",
@@ -408,6 +439,17 @@ pub enum Check {
     AtMost(f64),
     /// value ≥ limit.
     AtLeast(f64),
+    /// value ≤ max(limit, share × the metric named here): an absolute limit or a share of a
+    /// size, whichever is larger (EJ: 0.1 units or 1 % of the satellite's size, issue 22).
+    /// Without the named metric, the absolute limit.
+    AtMostOrShare {
+        /// The absolute limit.
+        limit: f64,
+        /// The share of the size.
+        share: f64,
+        /// The metric key of the size.
+        of: &'static str,
+    },
     /// value equals the metric named here (a count against the truth's count).
     Equals(&'static str),
     /// value is 1 (a yes/no metric).
@@ -470,7 +512,11 @@ pub const THRESHOLDS: [Threshold; 9] = [
         key: "joints.location_error",
         label: "EJ",
         unit: "model units",
-        check: Check::AtMost(0.1),
+        check: Check::AtMostOrShare {
+            limit: 0.1,
+            share: 0.01,
+            of: "reconstruction.scene_size",
+        },
     },
     Threshold {
         key: "joints.angle_range_error_deg",
@@ -494,6 +540,7 @@ impl Threshold {
         };
         match self.check {
             Check::AtMost(t) => v <= t,
+            Check::AtMostOrShare { .. } => v <= self.limit_for(eval).unwrap_or(f64::INFINITY),
             Check::AtLeast(t) => v >= t,
             Check::Equals(other) => eval.get(other) == Some(v),
             Check::IsTrue => v == 1.0,
@@ -514,6 +561,10 @@ impl Threshold {
         };
         let s = match self.check {
             Check::AtMost(t) => t / (t + v.max(0.0)),
+            Check::AtMostOrShare { limit, .. } => {
+                let t = self.limit_for(eval).unwrap_or(limit);
+                t / (t + v.max(0.0))
+            }
             Check::AtLeast(l) => {
                 let t = 1.0 - l;
                 t / (t + (1.0 - v).max(0.0))
@@ -531,10 +582,25 @@ impl Threshold {
         }
     }
 
+    /// The upper limit of an `AtMost` or `AtMostOrShare` check for this evaluation (the
+    /// larger of the limit and the share of the size when the size is there).
+    pub fn limit_for(&self, eval: &Evaluation) -> Option<f64> {
+        match self.check {
+            Check::AtMost(t) => Some(t),
+            Check::AtMostOrShare { limit, share, of } => Some(
+                eval.get(of)
+                    .filter(|s| s.is_finite())
+                    .map_or(limit, |s| limit.max(share * s)),
+            ),
+            _ => None,
+        }
+    }
+
     /// The threshold as a number for figures (`None` for counts against the truth).
     pub fn line(&self) -> Option<f64> {
         match self.check {
             Check::AtMost(t) | Check::AtLeast(t) => Some(t),
+            Check::AtMostOrShare { limit, .. } => Some(limit),
             Check::Equals(_) => None,
             Check::IsTrue => Some(1.0),
         }
@@ -544,6 +610,9 @@ impl Threshold {
     pub fn describe(&self) -> String {
         match self.check {
             Check::AtMost(t) => format!("{} ≤ {t}", self.key),
+            Check::AtMostOrShare { limit, share, of } => {
+                format!("{} ≤ max({limit}, {share} × {of})", self.key)
+            }
             Check::AtLeast(t) => format!("{} ≥ {t}", self.key),
             Check::Equals(o) => format!("{} = {o}", self.key),
             Check::IsTrue => format!("{} = 1", self.key),
@@ -872,6 +941,222 @@ pub fn collect(out: &Path) -> Result<Summary, Error> {
     Ok(summary)
 }
 
+// ---------------------------------------------------------------- attribution
+
+/// The stages that have an oracle (`--oracle`), in pipeline order: the order in which
+/// [`attribute`] replaces them.
+pub const ORACLE_STAGES: [crate::StageName; 6] = [
+    crate::StageName::Rayspace,
+    crate::StageName::Segment,
+    crate::StageName::Rigid,
+    crate::StageName::Merge,
+    crate::StageName::Chain,
+    crate::StageName::Articulate,
+];
+
+/// Why one failed run failed: the first stage whose replacement by its oracle makes the run
+/// meet every threshold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Attribution {
+    /// The run's folder name.
+    pub run: String,
+    /// The thresholds the run fails as it is.
+    pub failed_checks: Vec<&'static str>,
+    /// The oracle runs tried, in order: the stage replaced, and the thresholds still failed
+    /// (`None` when that run gave no evaluation; its error then is in `errors`).
+    pub tried: Vec<(crate::StageName, Option<Vec<&'static str>>)>,
+    /// The earliest stage whose oracle makes the run pass; `None` when even the articulate
+    /// oracle (the true model) does not.
+    pub first_wrong: Option<crate::StageName>,
+    /// Errors of oracle runs, one line each.
+    pub errors: Vec<String>,
+}
+
+/// Copies the files of a run folder (not its figures or report) into `to`, so that an oracle
+/// run there finds the upstream stages cached.
+fn copy_run(from: &Path, to: &Path) -> Result<(), Error> {
+    std::fs::create_dir_all(to).map_err(io_error(to))?;
+    for entry in std::fs::read_dir(from).map_err(io_error(from))? {
+        let entry = entry.map_err(io_error(from))?;
+        let path = entry.path();
+        if path.is_file() && path.file_name().is_some_and(|n| n != "report.html") {
+            let dest = to.join(entry.file_name());
+            std::fs::copy(&path, &dest).map_err(io_error(&dest))?;
+        }
+    }
+    Ok(())
+}
+
+/// Attributes every failed run of a summary (a run with an evaluation that misses a
+/// threshold): for each stage of [`ORACLE_STAGES`] in order, a copy of the run folder is rerun
+/// with that stage replaced by its oracle (`DIR/attribution/<run>/oracle=<stage>/`, so the
+/// stages before it come from the cache and a second call only reads the results), until the
+/// run passes. `from` starts the order at a later stage (the oracles before it are not
+/// tried: with `segment`, "is segment or a later stage the first wrong one when rayspace is
+/// kept as it is"). `jobs` failed runs are attributed at once; `on_done(attribution, done,
+/// total)` is called as each finishes. Writes `DIR/attribution.csv` (from rayspace) or
+/// `DIR/attribution_from_<stage>.csv` and returns the attributions in summary order.
+pub fn attribute(
+    out: &Path,
+    summary: &Summary,
+    from: crate::StageName,
+    jobs: usize,
+    on_done: &(dyn Fn(&Attribution, usize, usize) + Sync),
+) -> Result<Vec<Attribution>, Error> {
+    let plans: BTreeMap<String, PlannedRun> = summary
+        .sweep
+        .plan()?
+        .into_iter()
+        .map(|r| (r.name.clone(), r))
+        .collect();
+    let failed: Vec<(&RunResult, &PlannedRun)> = summary
+        .rows
+        .iter()
+        .filter(|r| r.pass() == Some(false))
+        .filter_map(|r| plans.get(&r.name).map(|p| (r, p)))
+        .collect();
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Attribution>>> = Mutex::new(vec![None; failed.len()]);
+    let first_error: Mutex<Option<Error>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, failed.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some((row, plan)) = failed.get(i) else {
+                        break;
+                    };
+                    match attribute_one(out, row, plan, from) {
+                        Ok(a) => {
+                            let done = finished.fetch_add(1, Ordering::SeqCst) + 1;
+                            on_done(&a, done, failed.len());
+                            if let Ok(mut r) = results.lock() {
+                                r[i] = Some(a);
+                            }
+                        }
+                        Err(e) => {
+                            if let Ok(mut f) = first_error.lock() {
+                                f.get_or_insert(e);
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error
+        .into_inner()
+        .map_err(|_| Error::Internal("an attribution worker panicked"))?
+    {
+        return Err(e);
+    }
+    let results: Vec<Attribution> = results
+        .into_inner()
+        .map_err(|_| Error::Internal("an attribution worker panicked"))?
+        .into_iter()
+        .flatten()
+        .collect();
+    let name = if from == ORACLE_STAGES[0] {
+        "attribution.csv".to_string()
+    } else {
+        format!("attribution_from_{from}.csv")
+    };
+    asfm_io::atomic_write(&out.join(name), attribution_csv(&results).as_bytes())?;
+    Ok(results)
+}
+
+fn attribute_one(
+    out: &Path,
+    row: &RunResult,
+    plan: &PlannedRun,
+    from: crate::StageName,
+) -> Result<Attribution, Error> {
+    let mut a = Attribution {
+        run: row.name.clone(),
+        failed_checks: row.failed_checks().unwrap_or_default(),
+        tried: vec![],
+        first_wrong: None,
+        errors: vec![],
+    };
+    let source = run_dir(out, &row.name);
+    for stage in ORACLE_STAGES.into_iter().filter(|s| *s >= from) {
+        let dir = out
+            .join("attribution")
+            .join(&row.name)
+            .join(format!("oracle={stage}"));
+        if !dir.join("manifest.json").exists() {
+            copy_run(&source, &dir)?;
+        }
+        let options = RunOptions {
+            out: dir,
+            oracles: vec![stage],
+            ..Default::default()
+        };
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            crate::run(&plan.config, &options, &Silent)
+        }));
+        let checks = match result {
+            Ok(Ok(report)) => report.evaluation.map(|e| {
+                THRESHOLDS
+                    .iter()
+                    .filter(|t| !t.passes(&e))
+                    .map(|t| t.key)
+                    .collect::<Vec<_>>()
+            }),
+            Ok(Err(e)) => {
+                a.errors.push(format!("oracle {stage}: {e}"));
+                None
+            }
+            Err(_) => {
+                a.errors.push(format!("oracle {stage}: the run panicked"));
+                None
+            }
+        };
+        let pass = checks.as_ref().is_some_and(|c| c.is_empty());
+        a.tried.push((stage, checks));
+        if pass {
+            a.first_wrong = Some(stage);
+            break;
+        }
+    }
+    Ok(a)
+}
+
+/// attribution.csv: run, failed_checks, first_wrong (`none` when even the true model fails),
+/// then for each oracle tried the thresholds it still fails (`pass`, or `error`).
+pub fn attribution_csv(results: &[Attribution]) -> String {
+    let mut out = String::from("run,failed_checks,first_wrong");
+    for s in ORACLE_STAGES {
+        out.push_str(&format!(",oracle_{s}"));
+    }
+    out.push('\n');
+    for a in results {
+        let mut cells = vec![
+            a.run.clone(),
+            a.failed_checks.join(";"),
+            a.first_wrong.map_or("none".into(), |s| s.to_string()),
+        ];
+        for s in ORACLE_STAGES {
+            cells.push(match a.tried.iter().find(|(t, _)| *t == s) {
+                None => String::new(),
+                Some((_, None)) => "error".into(),
+                Some((_, Some(c))) if c.is_empty() => "pass".into(),
+                Some((_, Some(c))) => c.join(";"),
+            });
+        }
+        out.push_str(
+            &cells
+                .iter()
+                .map(|c| csv_field(c))
+                .collect::<Vec<_>>()
+                .join(","),
+        );
+        out.push('\n');
+    }
+    out
+}
+
 // ---------------------------------------------------------------- the summary
 
 /// The result of a sweep: one row per run.
@@ -1035,6 +1320,9 @@ impl Summary {
             .map_err(|_| Error::Internal("the summary does not serialize"))?;
         json.push(b'\n');
         asfm_io::atomic_write(&out.join("summary.json"), &json)?;
+        if let Some(csv) = self.per_value_csv("sim.satellite_seed") {
+            asfm_io::atomic_write(&out.join("per_satellite.csv"), csv.as_bytes())?;
+        }
         let figures = self.figures()?;
         let dir = out.join("figures");
         let mut written = Vec::new();
@@ -1050,6 +1338,42 @@ impl Summary {
         let index = crate::report::sweep_index_html(self, &written)?;
         asfm_io::atomic_write(&out.join("index.html"), index.as_bytes())?;
         Ok(written)
+    }
+
+    /// One CSV line per value of the axis `key` (`sim.satellite_seed`: the score per
+    /// satellite): the value, its runs, how many have an evaluation and pass, the mean and the
+    /// least score, and the truth's parts and moving joints (of its first evaluated run).
+    /// `None` when no axis has that key.
+    pub fn per_value_csv(&self, key: &str) -> Option<String> {
+        let axis = self.sweep.axes.iter().position(|a| a.key == key)?;
+        let mut out = format!(
+            "{},runs,evaluated,passed,mean_score,min_score,parts_truth,joints_truth\n",
+            self.sweep.axes[axis].leaf()
+        );
+        for v in &self.sweep.axes[axis].values {
+            let rows: Vec<&RunResult> = self
+                .rows
+                .iter()
+                .filter(|r| r.values.get(axis) == Some(v))
+                .collect();
+            let scores: Vec<f64> = rows.iter().filter_map(|r| r.score()).collect();
+            let passed = rows.iter().filter(|r| r.pass() == Some(true)).count();
+            let first = rows.iter().find_map(|r| r.evaluation.as_ref());
+            let mean =
+                (!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64);
+            let min = scores.iter().copied().reduce(f64::min);
+            out.push_str(&format!(
+                "{},{},{},{passed},{},{},{},{}\n",
+                csv_field(&value_text(v)),
+                rows.len(),
+                scores.len(),
+                mean.map_or(String::new(), |m| format!("{m:.4}")),
+                min.map_or(String::new(), |m| format!("{m:.4}")),
+                opt(first.and_then(|e| e.get("segmentation.parts_truth"))),
+                opt(first.and_then(|e| e.get("chain.joints_truth"))),
+            ));
+        }
+        Some(out)
     }
 
     /// The runs that pass, and the number with an evaluation.
@@ -1826,6 +2150,140 @@ values = [-30, 0.5, 30]
         let table = summary.table();
         assert!(table.contains("slide_fraction"), "{table}");
         assert!(options.out.join("summary.csv").exists());
+    }
+
+    #[test]
+    fn the_generalization_preset_has_its_120_runs_theta_slowest() {
+        let runs = Sweep::preset("generalization").unwrap().plan().unwrap();
+        assert_eq!(runs.len(), 2 * 30 * 2);
+        let mut seen = std::collections::BTreeSet::new();
+        for r in &runs {
+            let s = &r.config.sim;
+            assert!([0.0, 30.0].contains(&s.theta_deg), "{}", r.name);
+            assert!((1..=30).contains(&s.satellite_seed), "{}", r.name);
+            // The satellite is the seed's random one, everything else the defaults.
+            let mut d = asfm_sim::Params {
+                route: s.route,
+                theta_deg: s.theta_deg,
+                satellite_seed: s.satellite_seed,
+                ..Default::default()
+            };
+            d.satellite = asfm_sim::generator::random_satellite(&d).unwrap();
+            assert_eq!(*s, d, "{}", r.name);
+            assert_ne!(s.satellite, asfm_sim::Satellite::nominal(), "{}", r.name);
+            seen.insert((s.route.name(), s.satellite_seed, s.theta_deg as i64));
+        }
+        assert_eq!(seen.len(), 120, "every combination once");
+        assert_eq!(runs[0].name, "theta_deg=0+satellite_seed=1+route=nmc");
+        assert_eq!(runs[1].name, "theta_deg=0+satellite_seed=1+route=flyby");
+        // The θ = 0 half comes first, seeds 1-15 (the tuned half) first within it.
+        assert!(runs[..60].iter().all(|r| r.config.sim.theta_deg == 0.0));
+        assert!(runs[..30].iter().all(|r| r.config.sim.satellite_seed <= 15));
+        assert_eq!(runs[119].name, "theta_deg=30+satellite_seed=30+route=flyby");
+        assert_eq!(
+            runs[119].config.segment.k,
+            asfm_segment::SegmentCount::Fixed(10)
+        );
+    }
+
+    /// The generalization preset's first two rows (random satellite 1 on both routes at
+    /// θ = 0) on a reduced scene, through the sweep runner, with the per-satellite table.
+    #[test]
+    #[ignore = "a minute or more; run with --release -- --ignored"]
+    fn the_generalization_preset_first_rows_run() {
+        let mut sweep = Sweep::preset("generalization").unwrap();
+        for axis in sweep.axes.iter_mut() {
+            if axis.key != "sim.route" {
+                axis.values.truncate(1);
+            }
+        }
+        sweep.sets = vec!["sim.points=800".into(), "sim.frames=40".into()];
+        let planned = sweep.plan().unwrap();
+        let full = Sweep::preset("generalization").unwrap().plan().unwrap();
+        assert_eq!(planned.len(), 2);
+        for (a, b) in planned.iter().zip(&full) {
+            assert_eq!(a.name, b.name);
+            assert_eq!(a.config.sim.satellite, b.config.sim.satellite);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let options = SweepOptions {
+            out: dir.path().join("generalization"),
+            jobs: 1,
+        };
+        let summary = run_sweep(&sweep, &options, &|_, _, _| {}).unwrap();
+        assert_eq!(summary.rows.len(), 2);
+        for row in &summary.rows {
+            assert_eq!(row.status, RunStatus::Ran, "{}: {:?}", row.name, row.error);
+            let e = row.evaluation.as_ref().unwrap();
+            assert!(e.get("reconstruction.scene_size").is_some_and(|s| s > 3.0));
+        }
+        let per = std::fs::read_to_string(options.out.join("per_satellite.csv")).unwrap();
+        assert!(
+            per.starts_with("satellite_seed,runs,evaluated,passed"),
+            "{per}"
+        );
+        assert!(per.lines().nth(1).unwrap().starts_with("1,2,2,"), "{per}");
+    }
+
+    #[test]
+    fn ej_passes_at_the_larger_of_its_limit_and_one_percent_of_the_size() {
+        let ej = THRESHOLDS
+            .iter()
+            .find(|t| t.key == "joints.location_error")
+            .unwrap();
+        let with = |e: f64, size: Option<f64>| {
+            let mut pairs = vec![("joints.location_error", e)];
+            if let Some(s) = size {
+                pairs.push(("reconstruction.scene_size", s));
+            }
+            eval(&pairs)
+        };
+        // The nominal satellite (size 10): 0.1 either way.
+        assert!(ej.passes(&with(0.1, Some(10.0))) && !ej.passes(&with(0.11, Some(10.0))));
+        // A 15-unit satellite passes up to 0.15; a small one still at 0.1.
+        assert!(ej.passes(&with(0.149, Some(15.0))) && !ej.passes(&with(0.151, Some(15.0))));
+        assert!(ej.passes(&with(0.1, Some(4.0))) && !ej.passes(&with(0.101, Some(4.0))));
+        assert!(ej.passes(&with(0.1, None)) && !ej.passes(&with(0.101, None)));
+        assert!((ej.score(&with(0.15, Some(15.0))) - 0.5).abs() < 1e-12);
+        assert!(
+            ej.describe()
+                .contains("max(0.1, 0.01 × reconstruction.scene_size)")
+        );
+    }
+
+    #[test]
+    fn the_attribution_csv_names_the_first_wrong_stage() {
+        use crate::StageName::*;
+        let a = Attribution {
+            run: "r".into(),
+            failed_checks: vec!["segmentation.parts_found"],
+            tried: vec![
+                (Rayspace, Some(vec!["segmentation.parts_found"])),
+                (Segment, Some(vec![])),
+            ],
+            first_wrong: Some(Segment),
+            errors: vec![],
+        };
+        let b = Attribution {
+            run: "s".into(),
+            failed_checks: vec!["workspace.pgc"],
+            tried: ORACLE_STAGES.iter().map(|&s| (s, None)).collect(),
+            first_wrong: None,
+            errors: vec!["x".into()],
+        };
+        let csv = attribution_csv(&[a, b]);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert!(
+            lines[0].starts_with("run,failed_checks,first_wrong,oracle_rayspace,oracle_segment")
+        );
+        assert_eq!(
+            lines[1],
+            "r,segmentation.parts_found,segment,segmentation.parts_found,pass,,,,"
+        );
+        assert_eq!(
+            lines[2],
+            "s,workspace.pgc,none,error,error,error,error,error,error"
+        );
     }
 
     #[test]

@@ -25,7 +25,12 @@
 //!   no gross outliers by default;
 //! - the fade `½ erfc((α − 80°)/(√2 · 4°))` of the camera and Sun incidence angles, multiplied,
 //!   against a per-point threshold uniform in (0, 1);
-//! - joint angles go linearly in the frame index from the first to the last frame.
+//! - joint angles go linearly in the frame index from the first to the last frame, unless a
+//!   joint's [`Profile`] says otherwise (sinusoid, stop-and-go, a window of the pass);
+//! - a family of random satellites ([`generator`], `satellite = "random"` with
+//!   `satellite_seed`): bus, 0-4 panels on 1- or 2-axis drives, an arm of 2-5 links, an
+//!   azimuth-elevation dish, a hinged boom, tilted axes, fixed joints, checked against
+//!   collisions and the field of view.
 //!
 //! **Determinism.** Points and thresholds come from ChaCha8 stream 0 of `seed`; the noise and
 //! outliers of frame f from stream f + 1, so frames run in parallel (rayon) and the output is
@@ -44,6 +49,7 @@
 #![deny(missing_docs)]
 
 pub mod defects;
+pub mod generator;
 pub mod hand;
 pub mod params;
 pub mod points;
@@ -53,8 +59,8 @@ pub mod summary;
 pub mod visibility;
 
 pub use params::{
-    BoxSpec, CameraKnowledge, ComponentSpec, JointSpec, Params, PoseErrorKind, Projection, Route,
-    Satellite,
+    BoxSpec, CameraKnowledge, ComponentSpec, JointSpec, JointType, Params, PoseErrorKind, Profile,
+    Projection, Route, Satellite,
 };
 pub use summary::{PartVisibility, SimSummary, summary};
 
@@ -103,6 +109,14 @@ pub enum Error {
         /// The field path, e.g. `frames` or `satellite.joints[2].axis`.
         field: String,
         /// What is wrong.
+        problem: String,
+    },
+    /// The random satellite could not be drawn within its bounded retries.
+    #[error("sim: satellite_seed {seed}: {problem}")]
+    Generator {
+        /// The satellite seed.
+        seed: u64,
+        /// What failed.
         problem: String,
     },
     /// The route puts the camera where no pose can be built.
@@ -424,7 +438,10 @@ fn build_truth(
                 name: js.name.clone(),
                 parent_component: js.parent,
                 child_component: js.child,
-                kind: JointKind::Revolute,
+                kind: match js.kind {
+                    JointType::Revolute => JointKind::Revolute,
+                    JointType::Prismatic => JointKind::Prismatic,
+                },
                 axis_in_parent: (part_from_parent.rotation * axis).normalize(),
                 location_in_parent: part_from_parent * P3::from(js.location),
                 angles: kin.angles[j].clone(),
