@@ -109,16 +109,7 @@ pub trait Fitter: Sync {
 /// there is none.
 pub fn median_cost(costs: Vec<(PointIdx, f64)>) -> f64 {
     let mut v: Vec<f64> = costs.into_iter().map(|(_, c)| c).collect();
-    if v.is_empty() {
-        return f64::INFINITY;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    asfm_types::stats::median(&mut v).unwrap_or(f64::INFINITY)
 }
 
 impl<F: Fitter + ?Sized> Fitter for &F {

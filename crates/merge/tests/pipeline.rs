@@ -131,19 +131,8 @@ fn pipeline_with(
         out.misclassification,
         out.tree
     );
-    for t in &merged.log {
-        eprintln!(
-            "  round {} {:?}+{:?} by {}: {:.3} {:.3} -> {:.3} (threshold {:.3}) {:?}",
-            t.round,
-            t.segments_a,
-            t.segments_b,
-            t.nominated_by,
-            t.cost_a,
-            t.cost_b,
-            t.cost_union,
-            t.threshold,
-            t.decision
-        );
+    for line in merged.summary() {
+        eprintln!("{line}");
     }
     (out, truth)
 }

@@ -442,15 +442,9 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).floor() as usize]
 }
 
-/// The median of `v` (sorted in place; `v` non-empty).
+/// The median of `v` (sorted in place; `v` non-empty, NaN otherwise).
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_unstable_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    asfm_types::stats::median(v).unwrap_or(f64::NAN)
 }
 
 /// The neighbours of sighting k (frames `frames`) among the sightings `usable` marks, and

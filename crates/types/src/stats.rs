@@ -1,5 +1,17 @@
-//! Small statistics the stages share: the standard normal's and χ²'s quantiles (closed-form
-//! approximations accurate far beyond what a significance level needs).
+//! Small statistics the stages share: the median, the standard normal's and χ²'s quantiles
+//! (closed-form approximations accurate far beyond what a significance level needs).
+
+/// The median of `v` (the mean of the middle two for an even count; `v` is sorted in place);
+/// `None` when `v` is empty.
+pub fn median(v: &mut [f64]) -> Option<f64> {
+    v.sort_unstable_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+    }
+}
 
 /// The median of `χ²_ν / ν` (Wilson-Hilferty: `(1 − 2/(9ν))³`).
 pub fn chi2_median_ratio(dof: usize) -> f64 {
