@@ -15,6 +15,11 @@
 //!   evenly spaced) of the **closest** distance between an inlier point of one component and
 //!   one of the other, each placed in w by its body's pose × shape: touching parts weigh ~0
 //!   whatever their size, which the centroid distance would not give;
+//! - since stage version 2 the weight is the larger of that distance and the pair's relative
+//!   motion that neither a hinge nor a slider between them explains ([`unexplained_motion`],
+//!   units): a true joint leaves the rigid fits' noise, a pair with a moving part between
+//!   them (a dish and the bus under its gimbal) leaves that part's motion times the lever
+//!   arm, even where their points touch;
 //! - pairs with fewer than [`Params::min_common_frames`] common frames get no edge; a component
 //!   with no edge, or one the root cannot reach, is listed in `isolated` with no parent, never
 //!   linked at random;
@@ -59,7 +64,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 1;
+/// v2: the edge weight is the larger of the gap and the motion no joint explains.
+pub const STAGE_VERSION: u32 = 2;
 
 /// The artifacts chain reads.
 #[derive(Debug, Clone, Copy)]
@@ -80,6 +86,21 @@ pub struct Params {
     /// ≥ 1. Default 30 (the weight is a mean of a smooth quantity; 30 of 100 frames change it
     /// by far less than the gaps between the candidate edges).
     pub max_frames: usize,
+    /// What an edge weighs: `"joint"` (default, stage v2) the larger of the mean closest
+    /// distance and the relative motion that neither a hinge nor a slider between the pair
+    /// explains ([`unexplained_motion`]); `"distance"` the closest distance alone (seed 001,
+    /// stage v1).
+    pub weight: EdgeWeight,
+}
+
+/// What a chain edge weighs (see [`Params::weight`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EdgeWeight {
+    /// The mean closest distance between the pair (seed 001).
+    Distance,
+    /// max(closest distance, the motion no single joint between the pair explains).
+    Joint,
 }
 
 impl Default for Params {
@@ -87,6 +108,7 @@ impl Default for Params {
         Self {
             min_common_frames: 3,
             max_frames: 30,
+            weight: EdgeWeight::Joint,
         }
     }
 }
@@ -164,7 +186,8 @@ pub fn closest_distance(a: &[P3], b: &[P3]) -> f64 {
 }
 
 /// The edge weight of a pair: the mean over (at most `max_frames` evenly spaced) common frames
-/// of the closest inlier point distance, units; `None` with fewer than `min_common_frames`
+/// of the closest inlier point distance, units, or with [`EdgeWeight::Joint`] the larger of
+/// that and [`unexplained_motion`] over the same frames; `None` with fewer than `min_common_frames`
 /// common frames or no inlier point.
 pub fn edge_weight(a: &RigidBody, b: &RigidBody, params: &Params) -> Option<f64> {
     let (sa, sb) = (inlier_shape(a), inlier_shape(b));
@@ -181,8 +204,179 @@ pub fn edge_weight(a: &RigidBody, b: &RigidBody, params: &Params) -> Option<f64>
             closest_distance(&pa, &pb)
         })
         .sum();
-    let w = sum / frames.len() as f64;
+    let mut w = sum / frames.len() as f64;
+    if params.weight == EdgeWeight::Joint {
+        w = w.max(unexplained_motion(a, b, &frames, &sa, &sb));
+    }
     w.is_finite().then_some(w)
+}
+
+/// At most this many shape points of each side measure the unexplained motion (evenly spaced
+/// in the body's list; the residual is an RMS over a rigid shape, which 64 points pin).
+const MOTION_POINTS: usize = 64;
+
+/// The relative motion between two bodies that no single joint explains, units: the RMS over
+/// the common `frames` and (at most [`MOTION_POINTS`]) shape points of either side of the
+/// displacement between where the other body's pose puts a point and where the best joint
+/// model between the two puts it, the smaller of two models:
+/// - *hinge*: `a_from_b(i) = Rot(â, φ_i) R_0` about a point `J_a = R_i J_b + t_i`: the axis is
+///   the principal direction of `log(R_i R_refᵀ)`, `R_0` and the φ_i refined twice
+///   (chordal mean, projection on the axis), the point the least squares of
+///   `J_a − R_i J_b = t_i` (a ridge of 1e-3 per frame fixes its slide along the axis);
+/// - *slider*: a constant rotation (the chordal mean) and translations on a line (their
+///   principal direction).
+///
+/// Parts joined by a joint leave the rigid fits' noise (hundredths of a unit); a pair with a
+/// moving part between them (a dish and the bus under its azimuth-elevation gimbal, links two
+/// apart) leaves the middle joint's motion times the lever arm, tenths of a unit or more, so
+/// the tree prefers the true neighbour even where the pair's points touch.
+pub fn unexplained_motion(
+    a: &RigidBody,
+    b: &RigidBody,
+    frames: &[(usize, usize, usize)],
+    shape_a: &[P3],
+    shape_b: &[P3],
+) -> f64 {
+    use asfm_types::geom::{Rot3, V3};
+    use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector6};
+    if frames.is_empty() || shape_a.is_empty() || shape_b.is_empty() {
+        return f64::INFINITY;
+    }
+    let sample = |s: &[P3]| -> Vec<V3> {
+        evenly_spaced(&(0..s.len()).collect::<Vec<_>>(), MOTION_POINTS)
+            .into_iter()
+            .map(|k| s[k].coords)
+            .collect()
+    };
+    let (xa, xb) = (sample(shape_a), sample(shape_b));
+    // a_from_b per frame.
+    let rel: Vec<(Rot3, V3)> = frames
+        .iter()
+        .map(|&(_, ia, ib)| {
+            let p = a.w_from_body[ia].inverse() * b.w_from_body[ib];
+            (p.rotation, p.translation.vector)
+        })
+        .collect();
+    let n = rel.len() as f64;
+    let chordal_mean = |rs: &mut dyn Iterator<Item = Rot3>| -> Rot3 {
+        let mut acc = nalgebra::Vector4::zeros();
+        let mut first: Option<nalgebra::Vector4<f64>> = None;
+        for r in rs {
+            let c = r.coords;
+            let f = *first.get_or_insert(c);
+            acc += if c.dot(&f) < 0.0 { -c } else { c };
+        }
+        if acc.norm() < 1e-12 {
+            return Rot3::identity();
+        }
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(acc))
+    };
+    // The RMS displacement of both sides' points between the measured relative poses and the
+    // model's (model rotation `m`, translation `mt` per frame), each side in the other's frame.
+    let rms = |model: &dyn Fn(usize) -> (Matrix3<f64>, V3)| -> f64 {
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        for (i, (r, t)) in rel.iter().enumerate() {
+            let (m, mt) = model(i);
+            let r = r.to_rotation_matrix().into_inner();
+            let d = r - m;
+            let dt = t - mt;
+            for x in &xb {
+                sum += (d * x + dt).norm_squared();
+            }
+            // a's points in b's frame: rᵀ(x − t) against mᵀ(x − mt).
+            let (rt, mtt) = (r.transpose(), m.transpose());
+            for x in &xa {
+                sum += (rt * (x - t) - mtt * (x - mt)).norm_squared();
+            }
+            count += xa.len() + xb.len();
+        }
+        (sum / count as f64).sqrt()
+    };
+
+    // Slider: constant rotation, translations on a line.
+    let r0 = chordal_mean(&mut rel.iter().map(|(r, _)| *r));
+    let t_mean = rel.iter().fold(V3::zeros(), |acc, (_, t)| acc + t) / n;
+    let mut scatter = Matrix3::zeros();
+    for (_, t) in &rel {
+        let d = t - t_mean;
+        scatter += d * d.transpose();
+    }
+    let dir = principal_direction(&scatter);
+    let m0 = r0.to_rotation_matrix().into_inner();
+    let slider = rms(&|i| {
+        let t = rel[i].1;
+        (m0, t_mean + dir * (t - t_mean).dot(&dir))
+    });
+
+    // Hinge: rotations about one axis (in a's frame), through one point.
+    let reference = rel[rel.len() / 2].0;
+    let mut scatter = Matrix3::zeros();
+    for (r, _) in &rel {
+        let v = (r * reference.inverse()).scaled_axis();
+        scatter += v * v.transpose();
+    }
+    let axis = principal_direction(&scatter);
+    let mut base = reference;
+    let mut phi = vec![0.0; rel.len()];
+    for _ in 0..2 {
+        for (k, (r, _)) in rel.iter().enumerate() {
+            phi[k] = (r * base.inverse()).scaled_axis().dot(&axis);
+        }
+        base = chordal_mean(
+            &mut rel
+                .iter()
+                .zip(&phi)
+                .map(|((r, _), &p)| UnitQuaternion::from_scaled_axis(-axis * p) * r),
+        );
+    }
+    for (k, (r, _)) in rel.iter().enumerate() {
+        phi[k] = (r * base.inverse()).scaled_axis().dot(&axis);
+    }
+    let rot: Vec<Matrix3<f64>> = phi
+        .iter()
+        .map(|&p| {
+            (UnitQuaternion::from_scaled_axis(axis * p) * base)
+                .to_rotation_matrix()
+                .into_inner()
+        })
+        .collect();
+    // J_a − M_i J_b = t_i in the least-squares sense, with a small ridge.
+    let mut normal = Matrix6::<f64>::identity() * (1e-3 * n);
+    let mut rhs = Vector6::<f64>::zeros();
+    for ((_, t), m) in rel.iter().zip(&rot) {
+        let mut jac = nalgebra::Matrix3x6::<f64>::zeros();
+        jac.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
+        jac.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-m));
+        normal += jac.transpose() * jac;
+        rhs += jac.transpose() * t;
+    }
+    let hinge = match normal.cholesky() {
+        Some(ch) => {
+            let j = ch.solve(&rhs);
+            let (ja, jb) = (
+                j.fixed_rows::<3>(0).into_owned(),
+                j.fixed_rows::<3>(3).into_owned(),
+            );
+            rms(&|i| (rot[i], ja - rot[i] * jb))
+        }
+        None => f64::INFINITY,
+    };
+    slider.min(hinge)
+}
+
+/// The unit eigenvector of the largest eigenvalue of a symmetric 3 × 3 matrix (x when it is
+/// zero).
+fn principal_direction(m: &nalgebra::Matrix3<f64>) -> asfm_types::geom::V3 {
+    let eig = m.symmetric_eigen();
+    let k = eig.eigenvalues.imax();
+    let v = eig.eigenvectors.column(k).into_owned();
+    if v.norm() > 0.0 && v.iter().all(|x| x.is_finite()) {
+        v.normalize()
+    } else {
+        asfm_types::geom::V3::x()
+    }
 }
 
 /// Runs the chain stage.
@@ -456,6 +650,113 @@ mod tests {
         };
         let w = edge_weight(&a, &b, &p).unwrap();
         assert!((w - 1.45).abs() < 1e-12, "weight {w}");
+    }
+
+    /// A gimbal: B (a housing at the origin) turns about z on A (fixed), C (a dish) about x
+    /// through the origin on B; C's points touch A's (0.07 apart on average) more closely than
+    /// B's (0.11).
+    fn gimbal() -> Vec<RigidBody> {
+        use asfm_types::geom::{Rot3, V3};
+        let frames: Vec<usize> = (0..20).collect();
+        let grid = |c: P3| -> Vec<P3> {
+            (0..27)
+                .map(|k| {
+                    c + V3::new(
+                        (k % 3) as f64 * 0.1,
+                        ((k / 3) % 3) as f64 * 0.1,
+                        (k / 9) as f64 * 0.1,
+                    )
+                })
+                .collect()
+        };
+        let make = |s: usize, shape: Vec<P3>, pose: &dyn Fn(f64) -> Iso3| {
+            let n = shape.len();
+            RigidBody {
+                segment: s,
+                frames: frames.clone(),
+                w_from_body: frames.iter().map(|&f| pose(f as f64 / 19.0)).collect(),
+                points: (0..n).collect(),
+                shape_in_body: shape,
+                inlier: vec![true; n],
+                point_rms_px: vec![0.5; n],
+                cost: 0.0,
+                reprojection_rms_px: 0.5,
+                smoothness_weight: 0.0,
+                iterations: 0,
+                rejected_sightings: Vec::new(),
+                residual_count: 0,
+            }
+        };
+        let yaw = |t: f64| Rot3::from_axis_angle(&V3::z_axis(), 0.8 * t);
+        // The elevation swings back and forth while the azimuth turns on: no single axis
+        // carries the two (two joints at constant rates would nearly make one, their
+        // commutator is second order).
+        let pitch =
+            |t: f64| Rot3::from_axis_angle(&V3::x_axis(), (std::f64::consts::TAU * t).sin());
+        let mut dish = grid(P3::new(-0.25, -0.2, -0.1));
+        dish.extend((0..20).map(|k| P3::new(-0.15, -0.4 - 0.1 * k as f64, 0.0)));
+        vec![
+            make(0, grid(P3::new(-0.5, -0.1, -0.1)), &|_| Iso3::identity()),
+            make(1, grid(P3::new(-0.2, 0.15, -0.1)), &|t| {
+                Iso3::from_parts(V3::zeros().into(), yaw(t))
+            }),
+            // The dish: a patch touching the bus and a reflector reaching 2 units out.
+            make(2, dish, &|t| {
+                Iso3::from_parts(V3::zeros().into(), yaw(t) * pitch(t))
+            }),
+        ]
+    }
+
+    #[test]
+    fn the_unexplained_motion_separates_a_joint_from_a_pair_two_joints_apart() {
+        let bodies = gimbal();
+        let all = |a: &RigidBody, b: &RigidBody| {
+            let cf = common_frames(a, b);
+            unexplained_motion(a, b, &cf, &inlier_shape(a), &inlier_shape(b))
+        };
+        assert!(
+            all(&bodies[0], &bodies[1]) < 1e-9,
+            "{}",
+            all(&bodies[0], &bodies[1])
+        );
+        assert!(
+            all(&bodies[1], &bodies[2]) < 1e-9,
+            "{}",
+            all(&bodies[1], &bodies[2])
+        );
+        // Two joints apart: the yaw and the pitch together are no single axis.
+        assert!(
+            all(&bodies[0], &bodies[2]) > 0.05,
+            "{}",
+            all(&bodies[0], &bodies[2])
+        );
+        // A slider is a joint too.
+        let mut slide = bodies[1].clone();
+        slide.w_from_body = (0..20)
+            .map(|f| Iso3::translation(0.05 * f as f64, 0.02 * f as f64, 0.0))
+            .collect();
+        assert!(all(&bodies[0], &slide) < 1e-9);
+    }
+
+    #[test]
+    fn the_tree_hangs_a_gimbal_s_dish_from_its_housing_not_the_bus_it_touches() {
+        let c = chain_of(gimbal(), Some(0));
+        assert_eq!(c.parent, vec![None, Some(0), Some(1)]);
+        let (obs, m) = merged(gimbal(), Some(0));
+        let seed = run(
+            &Input {
+                observations: &obs,
+                merged: &m,
+            },
+            &Params {
+                weight: EdgeWeight::Distance,
+                ..Params::default()
+            },
+            &asfm_types::NoProgress,
+        )
+        .unwrap();
+        // The seed's distance alone hangs the dish from the bus it touches.
+        assert_eq!(seed.parent[2], Some(0));
     }
 
     #[test]

@@ -72,7 +72,9 @@ use asfm_types::{
 use std::collections::BTreeMap;
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 4;
+/// v5: parts more than three joints deep are swept at fewer steps per joint
+/// (`workspace::steps_at_depth`).
+pub const STAGE_VERSION: u32 = 5;
 
 /// Every metric key evaluate writes (besides `timing_s.<stage>`), in table order.
 pub const KEYS: &[&str] = &[

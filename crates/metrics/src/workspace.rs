@@ -473,6 +473,7 @@ impl Mechanism {
             .filter(|&q| self.parts[q].joint.is_some())
             .collect();
         let d = swept.len();
+        let steps = steps_at_depth(steps, d);
         let base = steps + 1;
         let count = base.checked_pow(d as u32)?;
         let mut out = Vec::with_capacity(count);
@@ -535,13 +536,13 @@ impl Mechanism {
             .into_par_iter()
             .map(|p| self.configurations(p, steps))
             .collect::<Option<Vec<_>>>()?;
-        let base = steps + 1;
         let mut tasks: Vec<(usize, usize, usize)> = Vec::new();
         for (p, (d, sets)) in configs.iter().enumerate() {
             if *d == 0 || steps == 0 {
                 tasks.push((p, 0, 0));
                 continue;
             }
+            let base = steps_at_depth(steps, *d) + 1;
             for ci in 0..sets.len() {
                 let mut stride = 1;
                 for _ in 0..*d {
@@ -581,6 +582,29 @@ impl Mechanism {
             );
         Some((covered, failed))
     }
+}
+
+/// Parts up to this many swept joints deep are swept at the full `steps` per joint; deeper
+/// ones at fewer (see [`steps_at_depth`]).
+pub const FULL_DEPTH: u32 = 3;
+
+/// The steps per joint for a part `depth` swept joints deep: the largest `s ≤ steps` with
+/// `(s + 1)^depth ≤ (steps + 1)^FULL_DEPTH` (at least 1), so a part's configuration count
+/// stays within what a part [`FULL_DEPTH`] deep has. The full product grows as
+/// `(steps + 1)^depth`: a five-link arm at 10 steps is 161 051 configurations and 805 255 hulls
+/// (four minutes per mechanism); at 3 steps, 1 024 and 3 840. Truth and model are swept alike,
+/// so the two stay comparable; a coarser step's hulls of neighbouring configurations
+/// overstate the swept volume a little (docs/method/metrics.md).
+pub fn steps_at_depth(steps: usize, depth: usize) -> usize {
+    if depth as u32 <= FULL_DEPTH {
+        return steps;
+    }
+    let budget = ((steps + 1) as f64).powi(FULL_DEPTH as i32);
+    let mut s = steps;
+    while s > 1 && ((s + 1) as f64).powi(depth as i32) > budget {
+        s -= 1;
+    }
+    s
 }
 
 /// Pwc, Pwoc and Pgc (eqs. 27-29) of two coverage vectors of equal length:
@@ -715,6 +739,25 @@ mod tests {
         assert_eq!(covered.iter().filter(|x| **x).count(), 216);
         assert!(covered[(4 * 10 + 4) * 10 + 4]);
         assert!(!covered[(10 + 4) * 10 + 4], "ix = 1 (x = 0.15) is outside");
+    }
+
+    #[test]
+    fn deep_parts_are_swept_within_the_budget_of_a_part_three_joints_deep() {
+        for d in 0..=3 {
+            assert_eq!(steps_at_depth(10, d), 10);
+        }
+        // 6^4 = 1 296 ≤ 11^3 = 1 331 < 7^4; 4^5 = 1 024 ≤ 1 331 < 5^5.
+        assert_eq!(steps_at_depth(10, 4), 5);
+        assert_eq!(steps_at_depth(10, 5), 3);
+        for d in 4..12 {
+            let s = steps_at_depth(10, d);
+            assert!(s >= 1);
+            assert!(
+                s == 1 || ((s + 1) as f64).powi(d as i32) <= 1331.0,
+                "depth {d}: {s}"
+            );
+        }
+        assert_eq!(steps_at_depth(0, 6), 0);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! For a run folder: every point whose merged component is not its true part's majority
 //! component, with its score under its own component and under each other one. A diagnostic
 //! for merge's reassignment: `cargo run --release -p asfm-pipeline --example point_scores -- RUN_DIR`.
+//! With a part name after the folder, every point of that true part is listed instead.
 
 use asfm_types::{GroundTruth, Merged, Observations};
 use std::path::Path;
@@ -9,6 +10,7 @@ fn main() -> anyhow::Result<()> {
     let dir = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "runs/default".into());
+    let only_part = std::env::args().nth(2);
     let dir = Path::new(&dir);
     let (_, truth) = asfm_io::read_artifact::<GroundTruth>(&dir.join("truth.asfm"))?;
     let (_, obs) = asfm_io::read_artifact::<Observations>(&dir.join("observations.asfm"))?;
@@ -29,8 +31,10 @@ fn main() -> anyhow::Result<()> {
     for (p, l) in seg.labels.iter().enumerate() {
         let Some(c) = *l else { continue };
         let part = truth.point_part[p];
-        if home[part] == c {
-            continue;
+        match &only_part {
+            Some(name) if truth.parts[part].name != *name => continue,
+            None if home[part] == c => continue,
+            _ => {}
         }
         let scores: Vec<String> = merged
             .bodies

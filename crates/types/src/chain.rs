@@ -144,7 +144,9 @@ pub struct ChainEdge {
     pub parent: usize,
     /// Child component.
     pub child: usize,
-    /// Mean closest distance between the two over common frames, units.
+    /// The edge's weight in the spanning tree, units: the mean closest distance between the
+    /// two over common frames, or (chain v2's default) the larger of that and their relative
+    /// motion that no single joint explains.
     pub weight: f64,
 }
 
@@ -209,7 +211,7 @@ impl Artifact for KinematicChain {
         )];
         for e in &self.edges {
             lines.push(format!(
-                "  {} -> {} (distance {:.3})",
+                "  {} -> {} (weight {:.3})",
                 e.parent, e.child, e.weight
             ));
         }
