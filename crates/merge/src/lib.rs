@@ -90,8 +90,10 @@ use serde::{Deserialize, Serialize};
 /// compares with the component's own residuals corrected for its motion's degrees of freedom;
 /// 13: the per-side test's level is derived from each side's counts, γc = "auto"; 14: a pair
 /// is decided at a start, by a probe, or by the trial, whichever settles it first, and the
-/// undecided band is refitted with trial effort instead of full effort).
-pub const STAGE_VERSION: u32 = 14;
+/// undecided band is refitted with trial effort instead of full effort; 15: a point whose
+/// motion fits several components equally goes to the one whose confidently assigned points
+/// lie nearest).
+pub const STAGE_VERSION: u32 = 15;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]

@@ -644,13 +644,15 @@ fn reassign_points(
             &format!("merge: reassign points, round {round}"),
             candidates.len() as u64,
         );
-        let own: Vec<Option<crate::reassign::PointScore>> = candidates
+        // Every point's score under its own component; the motion test takes those seen at
+        // least `reassign_min_sightings` times, the neighbour test below any.
+        let own_any: Vec<Option<crate::reassign::PointScore>> = candidates
             .par_iter()
-            .map(|&(ci, p)| {
-                fitter
-                    .score_point(&comps[ci].body, p)
-                    .filter(|s| s.sightings >= params.reassign_min_sightings)
-            })
+            .map(|&(ci, p)| fitter.score_point(&comps[ci].body, p))
+            .collect();
+        let own: Vec<Option<crate::reassign::PointScore>> = own_any
+            .iter()
+            .map(|s| s.filter(|s| s.sightings >= params.reassign_min_sightings))
             .collect();
         // The noise level: the median residual scale over every component's own points. A
         // component's own median would hide a segment that mixes two parts evenly.
@@ -693,36 +695,127 @@ fn reassign_points(
             moves_done.extend(moves);
             continue;
         }
-        let proposals: Vec<Option<asfm_types::Reassignment>> = candidates
+        // Per point: the move its motion calls for, or else the other components that explain
+        // it as well as its own (the motion cannot tell them apart).
+        enum Verdict {
+            Move(asfm_types::Reassignment),
+            Equal(Vec<(usize, crate::reassign::PointScore)>),
+            Confident,
+            Unexplained,
+        }
+        let verdicts: Vec<Verdict> = candidates
             .par_iter()
-            .zip(&own)
-            .map(|(&(ci, p), own)| {
+            .zip(own_any.par_iter().zip(&own))
+            .map(|(&(ci, p), (own_any, own))| {
                 progress.advance(1);
-                let own = (*own)?;
+                let Some(own_any) = *own_any else {
+                    return Verdict::Unexplained;
+                };
                 let others: Vec<(usize, crate::reassign::PointScore)> = (0..comps.len())
                     .filter(|&cj| cj != ci)
                     .filter_map(|cj| fitter.score_point(&comps[cj].body, p).map(|s| (cj, s)))
                     .collect();
-                let to = crate::reassign::best_move(
-                    own.rms_px * inflation[ci],
-                    own.sightings,
+                if let Some(own) = own {
+                    let to = crate::reassign::best_move(
+                        own.rms_px * inflation[ci],
+                        own.sightings,
+                        noise_px,
+                        &others,
+                        params.merge_alpha,
+                        params.reassign_min_coverage,
+                    );
+                    if let Some((to, s)) = to.and_then(|to| others.iter().find(|(c, _)| *c == to)) {
+                        return Verdict::Move(asfm_types::Reassignment {
+                            round: round as u32,
+                            point: p,
+                            from: ci,
+                            to: *to,
+                            rms_from_px: own.rms_px,
+                            rms_to_px: s.rms_px,
+                        });
+                    }
+                }
+                let own_scaled = crate::reassign::PointScore {
+                    rms_px: own_any.rms_px * inflation[ci],
+                    ..own_any
+                };
+                if !crate::reassign::explained(
+                    own_scaled.rms_px,
+                    own_scaled.sightings,
+                    noise_px,
+                    params.merge_alpha,
+                ) {
+                    return Verdict::Unexplained;
+                }
+                let equal = crate::reassign::equally_explained(
+                    &own_scaled,
                     noise_px,
                     &others,
                     params.merge_alpha,
                     params.reassign_min_coverage,
-                )?;
-                let rms_to_px = others.iter().find(|(c, _)| *c == to)?.1.rms_px;
-                Some(asfm_types::Reassignment {
-                    round: round as u32,
-                    point: p,
-                    from: ci,
-                    to,
-                    rms_from_px: own.rms_px,
-                    rms_to_px,
-                })
+                );
+                if equal.is_empty() {
+                    Verdict::Confident
+                } else {
+                    Verdict::Equal(
+                        others
+                            .into_iter()
+                            .filter(|(c, _)| equal.contains(c))
+                            .collect(),
+                    )
+                }
             })
             .collect();
         progress.finish();
+        // Where the motion cannot decide, the neighbours help: among the components that
+        // explain the point as well as its own, it goes to the one of least
+        // `SSR / (2σ²) + d² / (2h²)`, the motion's negative log-likelihood plus a Gaussian
+        // prior on the distance d from where that component's motion puts the point to its
+        // nearest confidently assigned point (one no other component explains), with σ the
+        // noise level and h the point spacing (the median distance from a confident point to
+        // its nearest confident neighbour in the same component).
+        let mut confident: Vec<Vec<asfm_types::geom::P3>> = vec![Vec::new(); comps.len()];
+        for ((&(ci, _), v), s) in candidates.iter().zip(&verdicts).zip(&own_any) {
+            if let (Verdict::Confident, Some(s)) = (v, s) {
+                confident[ci].push(s.position);
+            }
+        }
+        let spacing = crate::reassign::point_spacing(&confident);
+        let proposals: Vec<Option<asfm_types::Reassignment>> = candidates
+            .par_iter()
+            .zip(verdicts.into_par_iter().zip(own_any.par_iter()))
+            .map(|(&(ci, p), (verdict, own_any))| match verdict {
+                Verdict::Move(m) => Some(m),
+                Verdict::Equal(equal) => {
+                    let own_any = (*own_any)?;
+                    let spacing = spacing?;
+                    let dof = (2 * own_any.sightings).saturating_sub(3) as f64;
+                    let cost = |c: usize, s: &crate::reassign::PointScore| {
+                        let d = crate::reassign::nearest_distance(&s.position, &confident[c]);
+                        // The prior's spread: the spacing and the position's own uncertainty.
+                        let spread2 =
+                            spacing * spacing + s.position_var_per_px2 * noise_px * noise_px;
+                        dof * s.rms_px.powi(2) / (2.0 * noise_px * noise_px)
+                            + d * d / (2.0 * spread2)
+                            + 1.5 * spread2.ln()
+                    };
+                    let own_cost = cost(ci, &own_any);
+                    let (to, s, c) = equal
+                        .iter()
+                        .map(|(c, s)| (*c, *s, cost(*c, s)))
+                        .min_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)))?;
+                    (c < own_cost).then_some(asfm_types::Reassignment {
+                        round: round as u32,
+                        point: p,
+                        from: ci,
+                        to,
+                        rms_from_px: own_any.rms_px,
+                        rms_to_px: s.rms_px,
+                    })
+                }
+                Verdict::Confident | Verdict::Unexplained => None,
+            })
+            .collect();
         let mut sizes: Vec<usize> = comps.iter().map(|c| c.points.len()).collect();
         let mut moves = Vec::new();
         for m in proposals.into_iter().flatten() {

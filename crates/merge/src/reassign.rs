@@ -27,6 +27,12 @@ pub struct PointScore {
     pub coverage: f64,
     /// How many sightings were scored.
     pub sightings: usize,
+    /// The triangulated position in the body's frame.
+    pub position: P3,
+    /// The variance of that position along its least certain direction (the depth, for a
+    /// short baseline) per pixel² of image noise, units² / px²: the largest eigenvalue of
+    /// `A⁻¹ / f²` for the depth-weighted ray normal matrix `A` and the mean focal length `f`.
+    pub position_var_per_px2: f64,
 }
 
 /// Triangulates track `p` as a point fixed in `body` and returns its reprojection RMS; `None`
@@ -62,7 +68,7 @@ pub fn score_point(
             ))
         })
         .collect();
-    let solve = |weights: &[f64]| -> Option<P3> {
+    let solve = |weights: &[f64]| -> Option<(P3, Matrix3<f64>)> {
         let mut a = Matrix3::zeros();
         let mut b = V3::zeros();
         for ((o, d), w) in rays.iter().zip(weights) {
@@ -70,9 +76,9 @@ pub fn score_point(
             a += *w * proj;
             b += *w * (proj * o.coords);
         }
-        a.try_inverse().map(|inv| P3::from(inv * b))
+        a.try_inverse().map(|inv| (P3::from(inv * b), inv))
     };
-    let mut x = solve(&vec![1.0; rays.len()])?;
+    let (mut x, _) = solve(&vec![1.0; rays.len()])?;
     // One reweighting by inverse squared depth turns the ray distance into an angle.
     let weights: Vec<f64> = rays
         .iter()
@@ -88,7 +94,16 @@ pub fn score_point(
     if weights.iter().all(|w| *w == 0.0) {
         return None;
     }
-    x = solve(&weights)?;
+    let (xw, a_inv) = solve(&weights)?;
+    x = xw;
+    // With weights 1/depth² the ray distances are angles, whose noise is σ/f per pixel σ.
+    let focal = covered
+        .iter()
+        .map(|(f, _)| 0.5 * (cameras[*f].intrinsics.fx + cameras[*f].intrinsics.fy))
+        .sum::<f64>()
+        / covered.len() as f64;
+    let a_inv = 0.5 * (a_inv + a_inv.transpose());
+    let position_var_per_px2 = a_inv.symmetric_eigen().eigenvalues.max().max(0.0) / (focal * focal);
     let mut sum = 0.0;
     for (f, uv) in &covered {
         let w_from_body = body.pose_at(*f)?;
@@ -99,6 +114,8 @@ pub fn score_point(
         rms_px: (sum / (2 * covered.len() - 3) as f64).sqrt(),
         coverage: covered.len() as f64 / track.len() as f64,
         sightings: covered.len(),
+        position: x,
+        position_var_per_px2,
     })
 }
 
@@ -143,13 +160,76 @@ pub fn best_move(
         return None;
     }
     let better = (own_rms_px / best.1.rms_px).powi(2) > point_level(sightings, alpha);
-    let dof = (2 * sightings).saturating_sub(3);
-    let explained = |rms: f64| {
-        dof > 0
-            && noise_px > 0.0
-            && dof as f64 * (rms / noise_px).powi(2) <= asfm_types::stats::chi2_quantile(dof, alpha)
-    };
+    let explained = |rms: f64| explained(rms, sightings, noise_px, alpha);
     (better || (!explained(own_rms_px) && explained(best.1.rms_px))).then_some(best.0)
+}
+
+/// Whether a residual scale `rms_px` over `sightings` sightings is the noise `noise_px` at
+/// significance `alpha`: `k s² / σ² ≤ χ²_k(α)`, `k = 2 n − 3`.
+pub fn explained(rms_px: f64, sightings: usize, noise_px: f64, alpha: f64) -> bool {
+    let dof = (2 * sightings).saturating_sub(3);
+    dof > 0
+        && noise_px > 0.0
+        && rms_px.is_finite()
+        && dof as f64 * (rms_px / noise_px).powi(2) <= asfm_types::stats::chi2_quantile(dof, alpha)
+}
+
+/// The other components that explain a point as well as its own does, when the motion cannot
+/// tell them apart: its own score is the noise ([`explained`]), and so is each returned
+/// other's, which covers at least `min_coverage` of its sightings and is not significantly
+/// worse, `(other / own)²` at most [`point_level`]. Empty for a point the motion assigns
+/// (its own component is the only one that explains it) or one its own does not explain.
+pub fn equally_explained(
+    own: &PointScore,
+    noise_px: f64,
+    others: &[(usize, PointScore)],
+    alpha: f64,
+    min_coverage: f64,
+) -> Vec<usize> {
+    if !explained(own.rms_px, own.sightings, noise_px, alpha) {
+        return Vec::new();
+    }
+    let level = point_level(own.sightings, alpha);
+    others
+        .iter()
+        .filter(|(_, s)| {
+            s.coverage >= min_coverage
+                && explained(s.rms_px, s.sightings, noise_px, alpha)
+                && (s.rms_px / own.rms_px.max(1e-12)).powi(2) <= level
+        })
+        .map(|(c, _)| *c)
+        .collect()
+}
+
+/// The closest distance from `x` to a point of `shape` (+∞ for an empty one).
+pub fn nearest_distance(x: &P3, shape: &[P3]) -> f64 {
+    shape
+        .iter()
+        .map(|q| (q - x).norm_squared())
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}
+
+/// The point spacing of a set of shapes: the median over every point of the distance to its
+/// nearest neighbour in the same shape; `None` when no shape has two points.
+pub fn point_spacing(shapes: &[Vec<P3>]) -> Option<f64> {
+    let mut nearest: Vec<f64> = Vec::new();
+    for shape in shapes {
+        if shape.len() < 2 {
+            continue;
+        }
+        for (i, x) in shape.iter().enumerate() {
+            let d = shape
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, q)| (q - x).norm_squared())
+                .fold(f64::INFINITY, f64::min);
+            nearest.push(d.sqrt());
+        }
+    }
+    let s = asfm_types::stats::median(&mut nearest)?;
+    (s.is_finite() && s > 0.0).then_some(s)
 }
 
 #[cfg(test)]
@@ -161,6 +241,8 @@ mod tests {
             rms_px,
             coverage: 1.0,
             sightings: 20,
+            position: P3::origin(),
+            position_var_per_px2: 0.0,
         }
     }
 
@@ -190,6 +272,8 @@ mod tests {
             rms_px: 0.5,
             coverage: 0.5,
             sightings: 10,
+            position: P3::origin(),
+            position_var_per_px2: 0.0,
         };
         assert_eq!(best_move(4.0, 20, 0.5, &[(1, thin)], 1e-3, 0.9), None);
         // A point its own component cannot score goes to the best one that covers it.
@@ -197,6 +281,34 @@ mod tests {
             best_move(f64::INFINITY, 20, 0.5, &others, 1e-3, 0.9),
             Some(2)
         );
+    }
+
+    #[test]
+    fn only_bodies_that_explain_a_point_as_well_as_its_own_are_equal() {
+        let own = score(0.5);
+        let others = [(1, score(0.52)), (2, score(3.0)), (3, score(0.49))];
+        assert_eq!(equally_explained(&own, 0.5, &others, 1e-3, 0.9), vec![1, 3]);
+        // Its own body does not explain it: the motion decides, not the neighbours.
+        assert!(equally_explained(&score(3.0), 0.5, &others, 1e-3, 0.9).is_empty());
+        // Explained, but over too few of its sightings.
+        let thin = PointScore {
+            coverage: 0.5,
+            ..score(0.5)
+        };
+        assert!(equally_explained(&own, 0.5, &[(1, thin)], 1e-3, 0.9).is_empty());
+        assert!(
+            (nearest_distance(
+                &P3::new(1.0, 0.0, 0.0),
+                &[P3::origin(), P3::new(3.0, 0.0, 0.0)]
+            ) - 1.0)
+                .abs()
+                < 1e-12
+        );
+        // Spacings 1, 1, 2 (the third point's nearest is 2 away) and 0.5, 0.5: median 1.
+        let line = vec![P3::origin(), P3::new(1.0, 0.0, 0.0), P3::new(3.0, 0.0, 0.0)];
+        let pair = vec![P3::origin(), P3::new(0.0, 0.5, 0.0)];
+        assert_eq!(point_spacing(&[line, pair, vec![P3::origin()]]), Some(1.0));
+        assert_eq!(point_spacing(&[vec![P3::origin()]]), None);
     }
 
     #[test]

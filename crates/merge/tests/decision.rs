@@ -87,6 +87,8 @@ impl Fitter for KnownFitter {
             rms_px: (ms * n / (2.0 * n - 3.0)).sqrt(),
             coverage: 1.0,
             sightings: SIGHTINGS,
+            position: asfm_types::geom::P3::origin(),
+            position_var_per_px2: 0.0,
         })
     }
 }
