@@ -3,6 +3,7 @@
 //!
 //! Exit codes: 0 success, 1 failure (a one-paragraph message, no backtrace), 2 usage.
 
+mod bench_commands;
 mod commands;
 mod factor_commands;
 mod hopkins_commands;
@@ -67,6 +68,14 @@ enum Command {
     /// Motion segmentation on Hopkins155-format sequences: the per-sequence table, the means
     /// by kind and number of motions, the time, the published figures.
     Hopkins(hopkins_commands::HopkinsArgs),
+    /// Benchmark the pipeline: wall time, per-stage time, peak memory and sightings of a
+    /// few scene sizes (child runs one at a time), a table, a CSV and a log-log figure with
+    /// each stage's scaling exponent.
+    BenchPipeline(bench_commands::BenchArgs),
+    /// Run a command and print its wall time and peak resident memory as JSON (what
+    /// bench-pipeline measures each run through).
+    #[command(hide = true)]
+    Measure(bench_commands::MeasureArgs),
     /// Print the configuration.
     Config {
         /// The full default configuration as commented TOML.
@@ -121,6 +130,8 @@ fn main() -> std::process::ExitCode {
         Command::Hand(args) => factor_commands::hand(args),
         Command::Sweep(args) => sweep_commands::sweep(args, cli.quiet),
         Command::Hopkins(args) => hopkins_commands::hopkins(args),
+        Command::BenchPipeline(args) => bench_commands::bench_pipeline(args, cli.quiet),
+        Command::Measure(args) => bench_commands::measure(args),
         Command::Config {
             default,
             config,
