@@ -41,3 +41,17 @@ hopkins DIR *ARGS:
 # (ARGS: --jobs N, --set stage.key=value, --emit-jobs FILE; PRESET: illumination, nmc-completion)
 sweep PRESET OUT *ARGS:
     cargo run --release -p asfm -- sweep --preset {{PRESET}} --out {{OUT}} {{ARGS}}
+
+# the pipeline's wall time, per-stage time, peak memory and sightings, one child run at a time:
+# the default NMC scene, the fly-by default, 8000 points x 200 frames and 20000 x 500, into
+# docs/results/pipeline-bench/ (README.md table, bench.csv, bench.png log-log with each stage's
+# fitted slope). ARGS: --runs N (median), --sizes default,flyby,8000x200, --out DIR
+bench-pipeline *ARGS:
+    cargo run --release -p asfm -- bench-pipeline {{ARGS}}
+
+# a single-node Slurm on this host (installs slurm-wlm and munge if missing) runs a small sweep
+# as a job array; the collected summary is compared with the same sweep run locally
+# (tools/slurm/run.sh; docs/SWEEPS.md "Slurm, verified"; not in CI)
+slurm-sweep OUT:
+    cargo build --release -p asfm
+    bash tools/slurm/run.sh {{OUT}}
