@@ -153,7 +153,7 @@ say "asfm sweep --collect"
 "$asfm" sweep --collect "$out/cluster"
 
 say "the same sweep run by asfm itself (--jobs 2)"
-"$asfm" -q sweep --file "$sweep" --out "$out/local" --jobs 2
+"$asfm" sweep --file "$sweep" --out "$out/local" --jobs 2
 
 say "diff of the summaries (without status, wall_s, run_time_s, timing_s.*)"
 stable() {

@@ -501,33 +501,46 @@ fn stage_columns(rows: &[Row]) -> Vec<StageName> {
         .collect()
 }
 
+/// (sightings, seconds) of one stage over every row that finished it, by sightings.
+fn stage_points(rows: &[Row], stage: StageName) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = rows
+        .iter()
+        .filter_map(|r| Some((r.sample.sightings? as f64, stage_time(r, stage)?)))
+        .filter(|(_, t)| *t > 0.0)
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    pts
+}
+
+/// (sightings, wall seconds) of the completed rows, by sightings.
+fn total_points(rows: &[Row]) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.sample.status == "ok")
+        .filter_map(|r| Some((r.sample.sightings? as f64, r.sample.wall_s)))
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    pts
+}
+
 fn stage_time(row: &Row, stage: StageName) -> Option<f64> {
     row.sample.stages.iter().find(|x| x.0 == stage).map(|x| x.1)
 }
 
 impl Bench<'_> {
-    /// (label, slope) of every stage and of the total wall time, over the completed rows.
-    fn slopes(&self) -> Vec<(String, Option<f64>)> {
-        let ok: Vec<&Row> = self
-            .rows
-            .iter()
-            .filter(|r| r.sample.status == "ok")
-            .collect();
-        let mut out: Vec<(String, Option<f64>)> = stage_columns(&self.rows)
+    /// (label, slope, number of sizes fitted) of every stage and of the total wall time. A
+    /// stage's fit takes every run that finished that stage, a stopped run's finished stages
+    /// included (their times are complete); the total's takes the completed runs only.
+    fn slopes(&self) -> Vec<(String, Option<f64>, usize)> {
+        let mut out: Vec<(String, Option<f64>, usize)> = stage_columns(&self.rows)
             .into_iter()
             .map(|stage| {
-                let pts: Vec<(f64, f64)> = ok
-                    .iter()
-                    .filter_map(|r| Some((r.sample.sightings? as f64, stage_time(r, stage)?)))
-                    .collect();
-                (stage.as_str().to_string(), slope(&pts))
+                let pts = stage_points(&self.rows, stage);
+                (stage.as_str().to_string(), slope(&pts), pts.len())
             })
             .collect();
-        let total: Vec<(f64, f64)> = ok
-            .iter()
-            .filter_map(|r| Some((r.sample.sightings? as f64, r.sample.wall_s)))
-            .collect();
-        out.push(("total (wall)".into(), slope(&total)));
+        let total = total_points(&self.rows);
+        out.push(("total (wall)".into(), slope(&total), total.len()));
         out
     }
 
@@ -578,10 +591,12 @@ impl Bench<'_> {
     }
 
     fn slopes_table(&self) -> String {
-        let mut out = String::from("| stage | slope b (t ∝ sightings^b) |\n| --- | --- |\n");
-        for (name, b) in self.slopes() {
+        let mut out = String::from(
+            "| stage | slope b (t ∝ sightings^b) | sizes fitted |\n| --- | --- | --- |\n",
+        );
+        for (name, b, n) in self.slopes() {
             out.push_str(&format!(
-                "| {name} | {} |\n",
+                "| {name} | {} | {n} |\n",
                 b.map_or("— (fewer than two sizes)".into(), fmt_slope)
             ));
         }
@@ -633,47 +648,31 @@ impl Bench<'_> {
     }
 
     fn figure(&self) -> Result<Option<asfm_plot::Figure>> {
-        let ok: Vec<&Row> = self
-            .rows
-            .iter()
-            .filter(|r| r.sample.status == "ok" && r.sample.sightings.is_some())
-            .collect();
-        if ok.is_empty() {
-            return Ok(None);
-        }
-        let slopes = self.slopes();
+        let log = |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> {
+            pts.into_iter()
+                .map(|(s, t)| (s.log10(), t.log10()))
+                .collect()
+        };
         let label = |name: &str, b: Option<f64>| match b {
             Some(b) => format!("{name}: slope {}", fmt_slope(b)),
             None => name.to_string(),
         };
-        let mut by_size = ok.clone();
-        by_size.sort_by_key(|r| r.sample.sightings);
-        let mut series = Vec::new();
-        for (stage, (_, b)) in stage_columns(&self.rows).into_iter().zip(&slopes) {
-            let points = by_size
-                .iter()
-                .filter_map(|r| {
-                    let t = stage_time(r, stage).filter(|t| *t > 0.0)?;
-                    Some(((r.sample.sightings? as f64).log10(), t.log10()))
-                })
-                .collect();
-            series.push(asfm_plot::Series {
+        let slopes = self.slopes();
+        let mut series: Vec<asfm_plot::Series> = stage_columns(&self.rows)
+            .into_iter()
+            .zip(&slopes)
+            .map(|(stage, (_, b, _))| asfm_plot::Series {
                 name: label(stage.as_str(), *b),
-                points,
-            });
-        }
+                points: log(stage_points(&self.rows, stage)),
+            })
+            .collect();
         series.push(asfm_plot::Series {
             name: label("total (wall)", slopes.last().and_then(|x| x.1)),
-            points: by_size
-                .iter()
-                .filter_map(|r| {
-                    Some((
-                        (r.sample.sightings? as f64).log10(),
-                        r.sample.wall_s.log10(),
-                    ))
-                })
-                .collect(),
+            points: log(total_points(&self.rows)),
         });
+        if series.iter().all(|s| s.points.is_empty()) {
+            return Ok(None);
+        }
         let fig = asfm_plot::line_plot(
             "pipeline time against sightings (slope: least squares of log t on log sightings)",
             "log10 sightings (visible frame-point pairs)",
@@ -716,7 +715,9 @@ impl Bench<'_> {
         out.push_str(&self.table());
         out.push_str(
             "\nThe scaling exponent of each stage: the slope of the least-squares line of \
-             log time on log sightings over the completed runs (bench.png).\n\n",
+             log time on log sightings (bench.png). A stage's fit takes every run that \
+             finished the stage, including the finished stages of a run stopped at a limit; \
+             the total's takes the completed runs only.\n\n",
         );
         out.push_str(&self.slopes_table());
         out.push_str("\n![time against sightings, log-log](bench.png)\n");
@@ -774,6 +775,43 @@ mod tests {
             None,
             "one size has no slope"
         );
+    }
+
+    fn row(label: &str, status: &str, sightings: usize, wall_s: f64, rigid_s: f64) -> Row {
+        Row {
+            kind: Kind::parse(label).unwrap(),
+            runs: 1,
+            sample: Sample {
+                status: status.into(),
+                wall_s,
+                max_rss_mib: 10.0,
+                stages: vec![(StageName::Sim, 0.1), (StageName::Rigid, rigid_s)],
+                sightings: Some(sightings),
+                points: None,
+                frames: None,
+                note: String::new(),
+            },
+        }
+    }
+
+    #[test]
+    fn a_stopped_run_counts_in_the_fits_of_the_stages_it_finished_only() {
+        let rows = vec![
+            row("20000x500", "time_limit", 9000, 900.0, 400.0),
+            row("default", "ok", 100, 2.0, 1.0),
+            row("8000x200", "ok", 1000, 20.0, 10.0),
+        ];
+        assert_eq!(
+            stage_points(&rows, StageName::Rigid),
+            [(100.0, 1.0), (1000.0, 10.0), (9000.0, 400.0)],
+            "by sightings, the stopped run's finished rigid included"
+        );
+        assert_eq!(
+            total_points(&rows),
+            [(100.0, 2.0), (1000.0, 20.0)],
+            "the total of a stopped run is not a run's time"
+        );
+        assert!(stage_points(&rows, StageName::Merge).is_empty());
     }
 
     #[test]

@@ -147,14 +147,15 @@ fn bench_pipeline_writes_the_table_csv_and_figure_of_its_runs() {
         .lines()
         .find(|l| l.starts_with("| total (wall) | "))
         .unwrap();
-    let b: f64 = total
-        .trim_end_matches(" |")
-        .rsplit("| ")
-        .next()
-        .unwrap()
+    let cells: Vec<&str> = total.split('|').map(str::trim).collect();
+    let b: f64 = cells[2]
         .parse()
         .unwrap_or_else(|e| panic!("{total:?}: {e}"));
     assert!(b.is_finite(), "{total}");
+    assert_eq!(
+        cells[3], "2",
+        "the total is fitted over both sizes: {total}"
+    );
     let png = std::fs::read(out.join("bench.png")).expect("bench.png");
     assert!(png.starts_with(b"\x89PNG"), "bench.png is not a PNG");
     let svg = std::fs::read_to_string(out.join("bench.svg")).expect("bench.svg");
