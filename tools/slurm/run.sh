@@ -86,6 +86,10 @@ stop() {
   for pid in "${pids[@]:-}"; do
     [ -n "$pid" ] && kill "$pid" 2>/dev/null || true
   done
+  # Reap them, so that none is left as a zombie of this shell.
+  for pid in "${pids[@]:-}"; do
+    [ -n "$pid" ] && wait "$pid" 2>/dev/null || true
+  done
 }
 trap stop EXIT
 
