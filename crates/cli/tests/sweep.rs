@@ -7,31 +7,6 @@ use common::{asfm, ok};
 use std::path::Path;
 use std::process::Command;
 
-/// A reduced scene with cheap stages: the sweep machinery is under test, not the metrics.
-const TINY: &str = r#"
-name = "tiny"
-[base.sim]
-points = 200
-frames = 16
-[base.segment]
-k = 6
-[base.rigid]
-init_seeds = 200
-[base.merge.rigid]
-init_seeds = 200
-[base.merge.trial_rigid]
-init_seeds = 50
-[base.evaluate]
-grid_m = 10
-sweep_steps = 3
-[[axis]]
-key = "sim.route"
-values = ["nmc", "flyby"]
-[[axis]]
-key = "sim.theta_deg"
-values = [0, 30]
-"#;
-
 const RUNS: [&str; 4] = [
     "route=nmc+theta_deg=0",
     "route=nmc+theta_deg=30",
@@ -78,7 +53,7 @@ fn stage_statuses(run: &Path) -> Vec<String> {
 fn a_sweep_runs_resumes_emits_jobs_and_collects() {
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("tiny.toml");
-    std::fs::write(&file, TINY).unwrap();
+    std::fs::write(&file, common::tiny_sweep("tiny")).unwrap();
     let out = tmp.path().join("sweep");
 
     // 1. The sweep, two runs at once.

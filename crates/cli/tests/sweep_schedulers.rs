@@ -13,32 +13,6 @@ use common::ok;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-/// A reduced scene with cheap stages, 2 × 2 runs (as tests/sweep.rs): the scheduling is
-/// under test, not the metrics.
-const TINY: &str = r#"
-name = "tiny-parallel"
-[base.sim]
-points = 200
-frames = 16
-[base.segment]
-k = 6
-[base.rigid]
-init_seeds = 200
-[base.merge.rigid]
-init_seeds = 200
-[base.merge.trial_rigid]
-init_seeds = 50
-[base.evaluate]
-grid_m = 10
-sweep_steps = 3
-[[axis]]
-key = "sim.route"
-values = ["nmc", "flyby"]
-[[axis]]
-key = "sim.theta_deg"
-values = [0, 30]
-"#;
-
 /// GNU parallel's version line, or why it cannot be used.
 fn gnu_parallel() -> Result<String, String> {
     let out = Command::new("parallel")
@@ -126,7 +100,7 @@ fn gnu_parallel_runs_the_emitted_jobs_to_the_same_summary_as_a_local_sweep() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("tiny.toml");
-    std::fs::write(&file, TINY).unwrap();
+    std::fs::write(&file, common::tiny_sweep("tiny-parallel")).unwrap();
 
     // Emit the jobs and run them with GNU parallel, two at once.
     let cluster = tmp.path().join("cluster");

@@ -14,6 +14,34 @@ pub const REDUCED_SCENE: [&str; 6] = [
     "segment.k=12",
 ];
 
+/// A sweep file of 2 × 2 runs (both routes × θ ∈ {0°, 30°}) on a reduced scene with cheap
+/// stages, named `name`: for tests of the sweep machinery, not of the metrics.
+pub fn tiny_sweep(name: &str) -> String {
+    format!("name = \"{name}\"\n{}", TINY_SWEEP_BODY)
+}
+
+const TINY_SWEEP_BODY: &str = r#"[base.sim]
+points = 200
+frames = 16
+[base.segment]
+k = 6
+[base.rigid]
+init_seeds = 200
+[base.merge.rigid]
+init_seeds = 200
+[base.merge.trial_rigid]
+init_seeds = 50
+[base.evaluate]
+grid_m = 10
+sweep_steps = 3
+[[axis]]
+key = "sim.route"
+values = ["nmc", "flyby"]
+[[axis]]
+key = "sim.theta_deg"
+values = [0, 30]
+"#;
+
 /// Runs the asfm binary with `args` (logging at error level only).
 pub fn asfm(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_asfm"))
