@@ -224,19 +224,7 @@ fn dominant_direction(vs: &[V3]) -> V3 {
     for v in vs {
         s += v * v.transpose();
     }
-    let e = s.symmetric_eigen();
-    let mut best = 0;
-    for i in 1..3 {
-        if e.eigenvalues[i] > e.eigenvalues[best] {
-            best = i;
-        }
-    }
-    let a = e.eigenvectors.column(best).into_owned();
-    if a.norm() > 0.5 {
-        a.normalize()
-    } else {
-        V3::z()
-    }
+    asfm_types::geom::principal_direction(&s).unwrap_or_else(V3::z)
 }
 
 /// Range (max − min) of `values` at `frames`.

@@ -48,27 +48,8 @@ pub fn log(r: &Rot3) -> V3 {
     r.scaled_axis()
 }
 
-/// The chordal L2 mean of rotations (quaternions sign-aligned to the first, averaged,
-/// normalized). `None` for an empty list.
-pub fn mean_rotation(rs: &[Rot3]) -> Option<Rot3> {
-    let first = rs.first()?;
-    let mut acc = nalgebra::Vector4::zeros();
-    for r in rs {
-        let c = r.coords;
-        let s = if c.dot(&first.coords) < 0.0 {
-            -1.0
-        } else {
-            1.0
-        };
-        acc += c * s;
-    }
-    if acc.norm() < 1e-12 {
-        return Some(*first);
-    }
-    Some(UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(
-        acc,
-    )))
-}
+/// The chordal L2 mean of rotations (shared with the chain stage's joint evidence).
+pub use asfm_types::geom::mean_rotation;
 
 /// The mean of poses: mean rotation and mean translation. `None` for an empty list.
 pub fn mean_pose(poses: &[Iso3]) -> Option<Iso3> {

@@ -237,7 +237,7 @@ pub fn unexplained_motion(
     shape_a: &[P3],
     shape_b: &[P3],
 ) -> f64 {
-    use asfm_types::geom::{Rot3, V3};
+    use asfm_types::geom::{Rot3, V3, principal_direction};
     use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector6};
     if frames.is_empty() || shape_a.is_empty() || shape_b.is_empty() {
         return f64::INFINITY;
@@ -258,18 +258,8 @@ pub fn unexplained_motion(
         })
         .collect();
     let n = rel.len() as f64;
-    let chordal_mean = |rs: &mut dyn Iterator<Item = Rot3>| -> Rot3 {
-        let mut acc = nalgebra::Vector4::zeros();
-        let mut first: Option<nalgebra::Vector4<f64>> = None;
-        for r in rs {
-            let c = r.coords;
-            let f = *first.get_or_insert(c);
-            acc += if c.dot(&f) < 0.0 { -c } else { c };
-        }
-        if acc.norm() < 1e-12 {
-            return Rot3::identity();
-        }
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(acc))
+    let chordal_mean = |rs: Vec<Rot3>| -> Rot3 {
+        asfm_types::geom::mean_rotation(&rs).unwrap_or_else(Rot3::identity)
     };
     // The RMS displacement of both sides' points between the measured relative poses and the
     // model's (model rotation `m`, translation `mt` per frame), each side in the other's frame.
@@ -295,14 +285,14 @@ pub fn unexplained_motion(
     };
 
     // Slider: constant rotation, translations on a line.
-    let r0 = chordal_mean(&mut rel.iter().map(|(r, _)| *r));
+    let r0 = chordal_mean(rel.iter().map(|(r, _)| *r).collect());
     let t_mean = rel.iter().fold(V3::zeros(), |acc, (_, t)| acc + t) / n;
     let mut scatter = Matrix3::zeros();
     for (_, t) in &rel {
         let d = t - t_mean;
         scatter += d * d.transpose();
     }
-    let dir = principal_direction(&scatter);
+    let dir = principal_direction(&scatter).unwrap_or_else(V3::x);
     let m0 = r0.to_rotation_matrix().into_inner();
     let slider = rms(&|i| {
         let t = rel[i].1;
@@ -316,7 +306,7 @@ pub fn unexplained_motion(
         let v = (r * reference.inverse()).scaled_axis();
         scatter += v * v.transpose();
     }
-    let axis = principal_direction(&scatter);
+    let axis = principal_direction(&scatter).unwrap_or_else(V3::x);
     let mut base = reference;
     let mut phi = vec![0.0; rel.len()];
     for _ in 0..2 {
@@ -324,10 +314,10 @@ pub fn unexplained_motion(
             phi[k] = (r * base.inverse()).scaled_axis().dot(&axis);
         }
         base = chordal_mean(
-            &mut rel
-                .iter()
+            rel.iter()
                 .zip(&phi)
-                .map(|((r, _), &p)| UnitQuaternion::from_scaled_axis(-axis * p) * r),
+                .map(|((r, _), &p)| UnitQuaternion::from_scaled_axis(-axis * p) * r)
+                .collect(),
         );
     }
     for (k, (r, _)) in rel.iter().enumerate() {
@@ -364,19 +354,6 @@ pub fn unexplained_motion(
         None => f64::INFINITY,
     };
     slider.min(hinge)
-}
-
-/// The unit eigenvector of the largest eigenvalue of a symmetric 3 × 3 matrix (x when it is
-/// zero).
-fn principal_direction(m: &nalgebra::Matrix3<f64>) -> asfm_types::geom::V3 {
-    let eig = m.symmetric_eigen();
-    let k = eig.eigenvalues.imax();
-    let v = eig.eigenvectors.column(k).into_owned();
-    if v.norm() > 0.0 && v.iter().all(|x| x.is_finite()) {
-        v.normalize()
-    } else {
-        asfm_types::geom::V3::x()
-    }
 }
 
 /// Runs the chain stage.

@@ -214,15 +214,7 @@ struct Row {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        f64::NAN
-    } else if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    asfm_types::stats::median(&mut v).unwrap_or(f64::NAN)
 }
 
 /// The median of every column over the samples that completed (else the first sample).

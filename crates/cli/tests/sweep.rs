@@ -2,7 +2,7 @@
 //! `--jobs 2`, its resumption from the cache, `--emit-jobs` and `--collect`.
 
 mod common;
-use common::{asfm, ok};
+use common::{asfm, json, ok, s};
 
 use std::path::Path;
 use std::process::Command;
@@ -13,15 +13,6 @@ const RUNS: [&str; 4] = [
     "route=flyby+theta_deg=0",
     "route=flyby+theta_deg=30",
 ];
-
-fn json(path: &Path) -> serde_json::Value {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_slice(&bytes).unwrap()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// The summary rows without what depends on the invocation (status, wall time).
 fn stable_rows(summary: &serde_json::Value) -> Vec<serde_json::Value> {

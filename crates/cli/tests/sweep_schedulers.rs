@@ -8,7 +8,7 @@
 //! Slurm is checked by hand, not here (tools/slurm/run.sh, docs/SWEEPS.md).
 
 mod common;
-use common::ok;
+use common::{json, ok, s};
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -42,15 +42,6 @@ fn parallel_or_skip(what: &str) -> bool {
             false
         }
     }
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_slice(&bytes).unwrap()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// summary.json's rows without what depends on where and how the runs were made: the status

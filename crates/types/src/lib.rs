@@ -81,6 +81,43 @@ pub mod geom {
     pub type Axis3 = nalgebra::Unit<nalgebra::Vector3<f64>>;
     /// A unit quaternion rotation.
     pub type Rot3 = nalgebra::UnitQuaternion<f64>;
+
+    /// The chordal L2 mean of rotations (quaternions sign-aligned to the first, averaged,
+    /// normalized). `None` for an empty list.
+    pub fn mean_rotation(rs: &[Rot3]) -> Option<Rot3> {
+        let first = rs.first()?;
+        let mut acc = nalgebra::Vector4::zeros();
+        for r in rs {
+            let c = r.coords;
+            let s = if c.dot(&first.coords) < 0.0 {
+                -1.0
+            } else {
+                1.0
+            };
+            acc += c * s;
+        }
+        if acc.norm() < 1e-12 {
+            return Some(*first);
+        }
+        Some(nalgebra::UnitQuaternion::from_quaternion(
+            nalgebra::Quaternion::from(acc),
+        ))
+    }
+
+    /// The unit eigenvector of the largest eigenvalue (the first of equal ones) of a symmetric
+    /// 3 × 3 matrix, such as a scatter `Σ v vᵀ`; `None` when the eigensolver gives no finite
+    /// vector.
+    pub fn principal_direction(m: &nalgebra::Matrix3<f64>) -> Option<V3> {
+        let e = m.symmetric_eigen();
+        let mut best = 0;
+        for i in 1..3 {
+            if e.eigenvalues[i] > e.eigenvalues[best] {
+                best = i;
+            }
+        }
+        let a = e.eigenvectors.column(best).into_owned();
+        (a.norm() > 0.5).then(|| a.normalize())
+    }
 }
 
 /// The kind of an artifact file: the header records it and a reader checks it.

@@ -42,6 +42,17 @@ key = "sim.theta_deg"
 values = [0, 30]
 "#;
 
+/// A JSON file's value (panics naming the file when it cannot be read).
+pub fn json(path: &std::path::Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_slice(&bytes).unwrap()
+}
+
+/// A path as an argument.
+pub fn s(p: &std::path::Path) -> &str {
+    p.to_str().unwrap()
+}
+
 /// Runs the asfm binary with `args` (logging at error level only).
 pub fn asfm(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_asfm"))
