@@ -27,6 +27,7 @@ fn main() {
             observations: &obs,
             merged: &merged,
             chain: &chain,
+            pose_draws: &[],
         };
         let model = asfm_articulate::run(
             &input,

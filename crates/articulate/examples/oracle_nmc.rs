@@ -24,6 +24,7 @@ fn main() {
         observations: &obs,
         merged: &merged,
         chain: &chain,
+        pose_draws: &[],
     };
     let t1 = std::time::Instant::now();
     let (model, report) = asfm_articulate::run_with_report(

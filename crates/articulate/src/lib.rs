@@ -56,7 +56,7 @@
 //! let out = asfm_sim::run(&asfm_sim::Input::default(), &sim, &asfm_types::NoProgress).unwrap();
 //! let (merged, chain) =
 //!     oracle::from_truth(&out.observations, &out.truth, &oracle::OracleNoise::default()).unwrap();
-//! let input = Input { observations: &out.observations, merged: &merged, chain: &chain };
+//! let input = Input { observations: &out.observations, merged: &merged, chain: &chain, pose_draws: &[] };
 //! let model = run(&input, &Params::default(), &asfm_types::NoProgress).unwrap();
 //! assert_eq!(model.w_from_part.len(), 12);
 //! assert!(model.reprojection_rms_px < 2.0);
@@ -92,6 +92,11 @@ pub struct Input<'a> {
     pub merged: &'a Merged,
     /// The kinematic tree over the components.
     pub chain: &'a KinematicChain,
+    /// Joint draws of the cameras' pose errors (rayspace's
+    /// [`asfm_types::CameraRefinement::posterior_draws`], for the cameras of `observations`);
+    /// empty when there are none. When given, the pose samples use them instead of drawing
+    /// every frame alone from its `pose_prior`.
+    pub pose_draws: &'a [Vec<[f64; 6]>],
 }
 
 /// Which joint types the edges may take.
@@ -508,22 +513,31 @@ fn normal(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
-/// The cameras drawn from their pose covariances: `x = L n`, `Σ = L Lᵀ`, then
-/// `R = exp([x_θ]×) R`, `C = C + x_C` (the convention of `PosePrior`).
-fn drawn_cameras(
-    cams: &[asfm_types::Camera],
+/// Every frame's pose error drawn alone from its covariance: `x = L n`, `Σ = L Lᵀ`.
+fn independent_draw(
     priors: &[asfm_types::PosePrior],
     rng: &mut rand_chacha::ChaCha8Rng,
-) -> Vec<asfm_types::Camera> {
-    cams.iter()
-        .zip(priors)
-        .map(|(c, p)| {
+) -> Vec<[f64; 6]> {
+    priors
+        .iter()
+        .map(|p| {
             let mut cov = nalgebra::Matrix6::from_fn(|i, j| p.covariance[i][j]);
             cov += nalgebra::Matrix6::identity() * 1e-30;
             let n = nalgebra::Vector6::from_fn(|_, _| normal(rng));
             let x = cov
                 .cholesky()
                 .map_or_else(nalgebra::Vector6::zeros, |ch| ch.l() * n);
+            std::array::from_fn(|k| x[k])
+        })
+        .collect()
+}
+
+/// The cameras moved by a drawn error `x` per frame: `R = exp([x_θ]×) R`, `C = C + x_C` (the
+/// convention of `PosePrior`).
+fn drawn_cameras(cams: &[asfm_types::Camera], draw: &[[f64; 6]]) -> Vec<asfm_types::Camera> {
+    cams.iter()
+        .zip(draw)
+        .map(|(c, x)| {
             let mut out = c.clone();
             out.w_from_cam = Iso3::from_parts(
                 (c.w_from_cam.translation.vector + V3::new(x[3], x[4], x[5])).into(),
@@ -535,11 +549,45 @@ fn drawn_cameras(
         .collect()
 }
 
+/// How far a re-fitted joint `sj` of `sample` is from the reported `j` of `model`, measured
+/// as evaluate measures a joint's error: in w, over the frames both observe, the mean angle
+/// between the axes and the mean distance of the locations across the axis (radians,
+/// units); `None` when they share no frame.
+fn deviation_in_w(
+    model: &ArticulatedModel,
+    j: &ModelJoint,
+    sample: &ArticulatedModel,
+    sj: &ModelJoint,
+) -> Option<(f64, f64)> {
+    let (mut angle, mut across, mut n) = (0.0, 0.0, 0usize);
+    for f in 0..model.w_from_part.len().min(sample.w_from_part.len()) {
+        let seen = |m: &ArticulatedModel, jj: &ModelJoint| {
+            jj.observed
+                .get(f)
+                .copied()
+                .unwrap_or(false)
+                .then(|| m.w_from_part[f].get(jj.parent).copied())
+                .flatten()
+        };
+        let (Some(p), Some(q)) = (seen(model, j), seen(sample, sj)) else {
+            continue;
+        };
+        let a = (p.rotation * j.axis_in_parent).normalize();
+        let b = (q.rotation * sj.axis_in_parent).normalize();
+        let d = q * sj.location_in_parent - p * j.location_in_parent;
+        angle += a.dot(&b).abs().min(1.0).acos();
+        across += a.cross(&d).norm();
+        n += 1;
+    }
+    (n > 0).then(|| (angle / n as f64, across / n as f64))
+}
+
 /// The camera poses' share of each joint's uncertainty: `pose_samples` re-fits with the
-/// cameras drawn from their covariances; per joint (matched by the components of its parent
-/// and child) the RMS deviation of axis, location across the axis and range from the reported
-/// fit, added in quadrature to the LM standard deviations. First order, each frame drawn
-/// alone (the covariances carry no cross-frame terms).
+/// cameras drawn from their uncertainty (rayspace's joint posterior draws when the input
+/// has them, else every frame alone from its covariance); per joint (matched by the
+/// components of its parent and child) the RMS deviation of axis and location across the
+/// axis in w (as evaluate measures them) and of the range from the reported fit, added in
+/// quadrature to the LM standard deviations.
 fn pose_spread(
     input: &Input<'_>,
     params: &Params,
@@ -557,9 +605,24 @@ fn pose_spread(
                 .unwrap_or_else(asfm_types::PosePrior::documented_default)
         })
         .collect();
-    if params.pose_samples == 0 || priors.iter().all(|p| p.is_exact()) || model.joints.is_empty() {
+    let joint_draws = !input.pose_draws.is_empty();
+    if params.pose_samples == 0
+        || (!joint_draws && priors.iter().all(|p| p.is_exact()))
+        || model.joints.is_empty()
+    {
         return Ok(());
     }
+    if input.pose_draws.iter().any(|d| d.len() != cams.len()) {
+        return Err(bad(
+            "pose_draws",
+            "needs one entry per camera in every draw",
+        ));
+    }
+    let samples = if joint_draws {
+        params.pose_samples.min(input.pose_draws.len())
+    } else {
+        params.pose_samples
+    };
     let key = |m: &ArticulatedModel, j: &ModelJoint| {
         (
             m.parts.get(j.parent).map(|p| p.component),
@@ -567,12 +630,17 @@ fn pose_spread(
         )
     };
     let mut sums = vec![(0usize, 0.0, 0.0, 0.0); model.joints.len()];
-    progress.start("articulate: pose samples", params.pose_samples as u64);
-    for s in 0..params.pose_samples {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.pose_seed);
-        rng.set_stream(s as u64);
+    progress.start("articulate: pose samples", samples as u64);
+    for s in 0..samples {
+        let draw = if joint_draws {
+            input.pose_draws[s].clone()
+        } else {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(params.pose_seed);
+            rng.set_stream(s as u64);
+            independent_draw(&priors, &mut rng)
+        };
         let observations = Observations {
-            cameras: Some(drawn_cameras(cams, &priors, &mut rng)),
+            cameras: Some(drawn_cameras(cams, &draw)),
             ..input.observations.clone()
         };
         let sample_input = Input {
@@ -592,13 +660,12 @@ fn pose_spread(
             else {
                 continue;
             };
-            let a = j.axis_in_parent.normalize();
-            let cos = a.dot(&sj.axis_in_parent.normalize()).abs().min(1.0);
-            let d = sj.location_in_parent - j.location_in_parent;
-            let across = (d - a * a.dot(&d)).norm();
+            let Some((angle, across)) = deviation_in_w(model, j, &sample, sj) else {
+                continue;
+            };
             let e = &mut sums[ji];
             e.0 += 1;
-            e.1 += cos.acos().powi(2);
+            e.1 += angle.powi(2);
             e.2 += across.powi(2);
             e.3 += (sj.range - j.range).powi(2);
         }

@@ -20,6 +20,7 @@ fn output_is_identical_on_one_and_two_threads() {
         observations: &obs,
         merged: &merged,
         chain: &chain,
+        pose_draws: &[],
     };
     let go = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
@@ -41,6 +42,7 @@ fn missing_cameras_and_a_missing_root_body_are_bad_input() {
             observations: &obs,
             merged: &merged,
             chain: &chain,
+            pose_draws: &[],
         },
         &Params::default(),
         &NoProgress,
@@ -57,6 +59,7 @@ fn missing_cameras_and_a_missing_root_body_are_bad_input() {
             observations: &obs,
             merged: &merged,
             chain: &chain,
+            pose_draws: &[],
         },
         &Params::default(),
         &NoProgress,
@@ -77,6 +80,7 @@ fn a_body_naming_a_frame_beyond_the_tracks_is_bad_input() {
             observations: &obs,
             merged: &merged,
             chain: &chain,
+            pose_draws: &[],
         },
         &Params::default(),
         &NoProgress,
@@ -101,6 +105,7 @@ fn an_unfittable_child_is_left_out_and_its_children_hang_from_its_parent() {
             observations: &obs,
             merged: &merged,
             chain: &chain,
+            pose_draws: &[],
         },
         &Params::default(),
         &NoProgress,

@@ -25,6 +25,7 @@ fn reported_uncertainty_covers_the_true_error_in_most_joints_over_20_seeds() {
             observations: &obs,
             merged: &merged,
             chain: &chain,
+            pose_draws: &[],
         };
         let model = run(&input, &Params::default(), &NoProgress).unwrap();
         for e in common::joint_errors(&model, &truth) {

@@ -58,6 +58,7 @@ fn axis_and_range_errors(hinge_restarts: bool) -> (f64, f64, usize) {
         observations: &obs,
         merged: &merged,
         chain: &chain,
+        pose_draws: &[],
     };
     let params = Params {
         hinge_restarts,

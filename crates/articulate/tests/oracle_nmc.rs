@@ -13,6 +13,7 @@ fn default_nmc_scene_meets_the_axis_location_and_range_bounds() {
         observations: &obs,
         merged: &merged,
         chain: &chain,
+        pose_draws: &[],
     };
     let (model, report) = run_with_report(&input, &Params::default(), &NoProgress).unwrap();
     model.validate().unwrap();
@@ -113,6 +114,7 @@ fn a_still_joint_merges_its_child_into_its_parent() {
         observations: &obs,
         merged: &merged,
         chain: &chain,
+        pose_draws: &[],
     };
     let (model, report) = run_with_report(&input, &Params::default(), &NoProgress).unwrap();
     assert_eq!(

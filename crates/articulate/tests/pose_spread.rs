@@ -18,6 +18,7 @@ fn uncertain_poses_widen_the_joint_uncertainty_and_exact_ones_do_not() {
             observations: obs,
             merged: &merged,
             chain: &chain,
+            pose_draws: &[],
         };
         run(&input, &Params::default(), &NoProgress).unwrap()
     };
@@ -65,4 +66,46 @@ fn uncertain_poses_widen_the_joint_uncertainty_and_exact_ones_do_not() {
         mean(&worse),
         mean(&uncertain)
     );
+}
+
+#[test]
+fn joint_pose_draws_replace_the_per_frame_draws() {
+    let (obs, truth) = common::scene(&asfm_sim::Params {
+        frames: 20,
+        points: 600,
+        ..asfm_sim::Params::default()
+    });
+    let (merged, chain) = common::oracle(&obs, &truth, 1);
+    let frames = obs.frames();
+    let fit = |draws: &[Vec<[f64; 6]>]| {
+        let input = Input {
+            observations: &obs,
+            merged: &merged,
+            chain: &chain,
+            pose_draws: draws,
+        };
+        run(&input, &Params::default(), &NoProgress)
+    };
+    // Draws that move no camera re-fit the reported model exactly: no spread, though the
+    // cameras state exact poses (the draws are what counts).
+    let still = fit(&vec![vec![[0.0; 6]; frames]; 3]).unwrap();
+    for j in &still.joints {
+        let s = j.pose_spread.expect("a spread from the draws");
+        assert_eq!(s.samples, 3);
+        assert!(s.axis_rad < 1e-9 && s.range < 1e-9, "{s:?}");
+    }
+    // One common turn of every camera by 0.05° about an axis along no joint's (a gauge
+    // motion) moves every part in w with it, so the spread in w (evaluate's frame) shows it,
+    // though no joint moves relative to its parent.
+    let turn = 0.05f64.to_radians();
+    let k = turn / 14f64.sqrt();
+    let common = vec![vec![[k, 2.0 * k, 3.0 * k, 0.0, 0.0, 0.0]; frames]; 2];
+    let turned = fit(&common).unwrap();
+    for j in &turned.joints {
+        let s = j.pose_spread.unwrap();
+        assert!(s.axis_rad > 0.1 * turn, "{s:?}");
+    }
+    // A draw of the wrong length is a clear error.
+    let short = vec![vec![[0.0; 6]; frames - 1]];
+    assert!(fit(&short).unwrap_err().to_string().contains("pose_draws"));
 }

@@ -31,6 +31,7 @@ fn a_sliding_part_is_typed_prismatic_and_the_nominal_joints_revolute() {
         observations: &obs,
         merged: &merged,
         chain: &chain,
+        pose_draws: &[],
     };
     let params = Params {
         joint_types: JointTypes::Bic,

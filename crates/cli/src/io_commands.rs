@@ -17,6 +17,11 @@ pub struct ImportArgs {
     /// Labels CSV: `point,part` (gives a labels-only truth for the segmentation metrics).
     #[arg(long, requires = "tracks")]
     pub labels: Option<PathBuf>,
+    /// Pose covariances CSV: `frame` and the 21 upper-triangle entries `cov_<a>_<b>` of each
+    /// frame's 6 × 6 pose covariance over att_x,att_y,att_z (rad) and pos_x,pos_y,pos_z
+    /// (units); replaces the cameras file's σ columns for the frames it names.
+    #[arg(long, requires = "cameras")]
+    pub pose_covariance: Option<PathBuf>,
     /// A Hopkins155-style MAT v5 file instead of CSV: `y` (or `x`) 3 × P × F homogeneous
     /// image points become affine tracks, `s` the labels; `K` is not kept (see docs/FORMATS.md).
     #[arg(long, conflicts_with_all = ["tracks", "cameras", "labels"])]
@@ -75,8 +80,12 @@ pub fn import(args: ImportArgs) -> Result<()> {
             (m.observations, m.truth, notes)
         }
         (None, Some(tracks)) => {
-            let i =
-                asfm_io::import_csv_noted(tracks, args.cameras.as_deref(), args.labels.as_deref())?;
+            let i = asfm_io::import_csv_noted(
+                tracks,
+                args.cameras.as_deref(),
+                args.labels.as_deref(),
+                args.pose_covariance.as_deref(),
+            )?;
             let notes = i.notes();
             (i.observations, i.truth, notes)
         }
@@ -151,6 +160,9 @@ pub fn export(args: ExportArgs) -> Result<()> {
             )?;
             if let Some(c) = asfm_io::export::cameras_csv(&obs) {
                 put(out.join("cameras.csv"), c.as_bytes())?;
+            }
+            if let Some(c) = asfm_io::export::pose_covariance_csv(&obs) {
+                put(out.join("pose_covariance.csv"), c.as_bytes())?;
             }
             if asfm_pipeline::artifact_path(run, "truth").exists() {
                 let truth: GroundTruth = load(run, "truth")?;

@@ -85,7 +85,10 @@ fn a_failed_import_writes_nothing() {
         "--out",
         &out_s,
     ]);
-    assert!(e.contains("tracks.csv:3") && e.contains("duplicate"), "{e}");
+    assert!(
+        e.contains("tracks.csv:2") && e.contains("(line 3)") && e.contains("duplicate"),
+        "{e}"
+    );
     assert!(!out.exists());
 
     // Into an existing folder: nothing is added or replaced either.

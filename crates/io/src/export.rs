@@ -49,13 +49,39 @@ pub fn cameras_csv(obs: &Observations) -> Option<String> {
             let _ = write!(out, ",{},{},{}", s.x, s.y, s.z);
         }
         if let (true, Some(p)) = (prior, c.pose_prior) {
-            // The RMS per-axis deviations (a full covariance is not kept by this format).
+            // The RMS per-axis deviations (the full covariance goes to pose_covariance.csv).
             let _ = write!(
                 out,
                 ",{},{}",
                 p.attitude_sigma_rad().to_degrees(),
                 p.position_sigma()
             );
+        }
+        out.push('\n');
+    }
+    Some(out)
+}
+
+/// The full pose covariances in the side-file format of
+/// [`crate::import::read_pose_covariances`] (`asfm import --pose-covariance`), or `None`
+/// unless every camera states a prior. Shortest round-trip floats: export then import keeps
+/// every covariance bit for bit, where the cameras file's σ columns keep only their RMS.
+pub fn pose_covariance_csv(obs: &Observations) -> Option<String> {
+    let cams = obs.cameras.as_ref()?;
+    let priors: Vec<_> = cams.iter().map(|c| c.pose_prior).collect::<Option<_>>()?;
+    let mut out = String::from("frame");
+    for i in 0..6 {
+        for j in i..6 {
+            let _ = write!(out, ",{}", crate::import::pose_covariance_column(i, j));
+        }
+    }
+    out.push('\n');
+    for (f, p) in priors.iter().enumerate() {
+        let _ = write!(out, "{f}");
+        for i in 0..6 {
+            for j in i..6 {
+                let _ = write!(out, ",{}", p.covariance[i][j]);
+            }
         }
         out.push('\n');
     }

@@ -1,6 +1,7 @@
 //! Reading tracks, cameras and labels from CSV (the formats of docs/FORMATS.md).
 //!
-//! Every error names the file, the line (1-based, the header is line 1) and the column.
+//! Every error names the file, the record (1-based, the header not counted: the fourth
+//! record is the fifth line, `cameras.csv:4`), the column, and the line for editors.
 
 use crate::mat::{MatError, MatVariable};
 use asfm_types::geom::{Iso3, Rot3, V3};
@@ -23,11 +24,13 @@ pub enum ImportError {
         source: std::io::Error,
     },
     /// A value, a row or the header is wrong.
-    #[error("{path}:{line}: column `{column}`: {problem}")]
+    #[error("{path}{at}: column `{column}`: {problem}{on_line}", path = .path.display(), at = record_name(*.record, *.line), on_line = line_note(*.record, *.line))]
     Bad {
         /// The file.
         path: PathBuf,
-        /// 1-based line (the header is line 1).
+        /// 1-based record, the header not counted (0 = the header).
+        record: u64,
+        /// 1-based line (the header is line 1), what editors and `sed -n Np` count.
         line: u64,
         /// The column name.
         column: String,
@@ -39,10 +42,52 @@ pub enum ImportError {
     Mat(#[from] MatError),
 }
 
-fn bad(path: &Path, line: u64, column: &str, problem: impl Into<String>) -> ImportError {
+/// `:4` for record 4, `:header` for the header, nothing for the whole file (line 0).
+fn record_name(record: u64, line: u64) -> String {
+    match (record, line) {
+        (_, 0) => String::new(),
+        (0, _) => ":header".into(),
+        (r, _) => format!(":{r}"),
+    }
+}
+
+/// ` (line 5)` after a record's message, for editors and `sed -n 5p`.
+fn line_note(record: u64, line: u64) -> String {
+    if record == 0 || line == 0 {
+        String::new()
+    } else {
+        format!(" (line {line})")
+    }
+}
+
+/// Where in a CSV file: the record (1-based, the header not counted; 0 = the header) and
+/// the line (1-based, the header is line 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Place {
+    /// 1-based record, the header not counted (0 = the header or the whole file).
+    pub record: u64,
+    /// 1-based line (the header is line 1; 0 = the whole file).
+    pub line: u64,
+}
+
+/// The header's place.
+const HEADER: Place = Place { record: 0, line: 1 };
+/// No place: the error is about the whole file.
+const WHOLE_FILE: Place = Place { record: 0, line: 0 };
+
+/// The place of a csv position (the csv crate counts the header as record 0).
+fn place(p: Option<&csv::Position>) -> Place {
+    p.map_or(Place { record: 0, line: 0 }, |p| Place {
+        record: p.record(),
+        line: p.line(),
+    })
+}
+
+fn bad(path: &Path, at: Place, column: &str, problem: impl Into<String>) -> ImportError {
     ImportError::Bad {
         path: path.to_path_buf(),
-        line,
+        record: at.record,
+        line: at.line,
         column: column.to_string(),
         problem: problem.into(),
     }
@@ -52,7 +97,7 @@ fn bad(path: &Path, line: u64, column: &str, problem: impl Into<String>) -> Impo
 struct Table {
     path: PathBuf,
     columns: Vec<String>,
-    rows: Vec<(u64, csv::StringRecord)>,
+    rows: Vec<(Place, csv::StringRecord)>,
 }
 
 type CsvReader = csv::Reader<std::io::BufReader<std::fs::File>>;
@@ -69,7 +114,14 @@ fn open_csv(path: &Path, required: &[&str]) -> Result<(CsvReader, Vec<String>), 
         .from_reader(std::io::BufReader::with_capacity(1 << 16, file));
     let columns: Vec<String> = reader
         .headers()
-        .map_err(|e| bad(path, 1, "header", format!("cannot read the header: {e}")))?
+        .map_err(|e| {
+            bad(
+                path,
+                HEADER,
+                "header",
+                format!("cannot read the header: {e}"),
+            )
+        })?
         .iter()
         .map(|s| s.to_string())
         .collect();
@@ -77,7 +129,7 @@ fn open_csv(path: &Path, required: &[&str]) -> Result<(CsvReader, Vec<String>), 
         if !columns.iter().any(|c| c == r) {
             return Err(bad(
                 path,
-                1,
+                HEADER,
                 r,
                 format!(
                     "missing; the header must name the columns {}",
@@ -95,10 +147,10 @@ impl Table {
         let mut rows = vec![];
         for rec in reader.records() {
             let rec = rec.map_err(|e| {
-                let line = e.position().map_or(0, |p| p.line());
+                let line = place(e.position());
                 bad(path, line, "row", format!("{e}"))
             })?;
-            let line = rec.position().map_or(0, |p| p.line());
+            let line = place(rec.position());
             rows.push((line, rec));
         }
         Ok(Table {
@@ -112,10 +164,10 @@ impl Table {
         self.columns.iter().position(|c| c == name)
     }
 
-    fn float(&self, line: u64, rec: &csv::StringRecord, name: &str) -> Result<f64, ImportError> {
+    fn float(&self, line: Place, rec: &csv::StringRecord, name: &str) -> Result<f64, ImportError> {
         let i = self
             .index(name)
-            .ok_or_else(|| bad(&self.path, 1, name, "missing"))?;
+            .ok_or_else(|| bad(&self.path, HEADER, name, "missing"))?;
         let raw = rec.get(i).unwrap_or("");
         let v: f64 = raw
             .parse()
@@ -131,10 +183,15 @@ impl Table {
         Ok(v)
     }
 
-    fn integer(&self, line: u64, rec: &csv::StringRecord, name: &str) -> Result<u64, ImportError> {
+    fn integer(
+        &self,
+        line: Place,
+        rec: &csv::StringRecord,
+        name: &str,
+    ) -> Result<u64, ImportError> {
         let i = self
             .index(name)
-            .ok_or_else(|| bad(&self.path, 1, name, "missing"))?;
+            .ok_or_else(|| bad(&self.path, HEADER, name, "missing"))?;
         let raw = rec.get(i).unwrap_or("");
         raw.parse().map_err(|_| {
             bad(
@@ -153,7 +210,7 @@ fn field(rec: &csv::ByteRecord, i: usize) -> &str {
         .unwrap_or("")
 }
 
-fn parse_integer(path: &Path, line: u64, name: &str, raw: &str) -> Result<u64, ImportError> {
+fn parse_integer(path: &Path, line: Place, name: &str, raw: &str) -> Result<u64, ImportError> {
     raw.parse().map_err(|_| {
         bad(
             path,
@@ -164,7 +221,7 @@ fn parse_integer(path: &Path, line: u64, name: &str, raw: &str) -> Result<u64, I
     })
 }
 
-fn parse_float(path: &Path, line: u64, name: &str, raw: &str) -> Result<f64, ImportError> {
+fn parse_float(path: &Path, line: Place, name: &str, raw: &str) -> Result<f64, ImportError> {
     let v: f64 = raw
         .parse()
         .map_err(|_| bad(path, line, name, format!("`{raw}` is not a number")))?;
@@ -186,7 +243,7 @@ fn next_record(
     rec: &mut csv::ByteRecord,
 ) -> Result<bool, ImportError> {
     reader.read_byte_record(rec).map_err(|e| {
-        let line = e.position().map_or(0, |p| p.line());
+        let line = place(e.position());
         bad(path, line, "row", format!("{e}"))
     })
 }
@@ -198,11 +255,11 @@ fn track_columns(columns: &[String]) -> [usize; 4] {
     TRACK_COLUMNS.map(|name| columns.iter().position(|c| c == name).unwrap_or(0))
 }
 
-/// The line of the first sighting of (`frame_id`, `point_id`) in the tracks file (for the
-/// message about a duplicate; read again because lines are not kept).
-fn first_sighting_line(path: &Path, frame_id: u64, point_id: u64) -> u64 {
+/// The record of the first sighting of (`frame_id`, `point_id`) in the tracks file (for the
+/// message about a duplicate; read again because places are not kept).
+fn first_sighting(path: &Path, frame_id: u64, point_id: u64) -> Place {
     let Ok((mut reader, columns)) = open_csv(path, &TRACK_COLUMNS) else {
-        return 0;
+        return WHOLE_FILE;
     };
     let [c_frame, c_point, c_u, c_v] = track_columns(&columns);
     let mut rec = csv::ByteRecord::new();
@@ -211,10 +268,10 @@ fn first_sighting_line(path: &Path, frame_id: u64, point_id: u64) -> u64 {
             && field(&rec, c_point).parse() == Ok(point_id)
             && !(field(&rec, c_u).is_empty() && field(&rec, c_v).is_empty())
         {
-            return rec.position().map_or(0, |p| p.line());
+            return place(rec.position());
         }
     }
-    0
+    WHOLE_FILE
 }
 
 /// What [`import_csv_noted`] read: the observations, the labels-only truth when labels were
@@ -275,7 +332,7 @@ pub fn import_csv(
     cameras_path: Option<&Path>,
     labels_path: Option<&Path>,
 ) -> Result<(Observations, Option<GroundTruth>), ImportError> {
-    let i = import_csv_noted(tracks_path, cameras_path, labels_path)?;
+    let i = import_csv_noted(tracks_path, cameras_path, labels_path, None)?;
     Ok((i.observations, i.truth))
 }
 
@@ -294,19 +351,47 @@ pub fn import_csv(
 ///
 /// The tracks file is streamed twice: once for the frame and point ids, once for the pixels,
 /// which go straight into the trajectory matrix, so memory is the matrix alone.
+///
+/// `pose_covariance_path`, a side file of full 6 × 6 pose covariances per frame
+/// ([`read_pose_covariances`]; it needs the cameras file), replaces the σ columns' prior of
+/// every frame it names.
 pub fn import_csv_noted(
     tracks_path: &Path,
     cameras_path: Option<&Path>,
     labels_path: Option<&Path>,
+    pose_covariance_path: Option<&Path>,
 ) -> Result<CsvImport, ImportError> {
     let mut repeated_rows = 0;
     let cameras = match cameras_path {
         Some(p) => {
-            let (c, repeated) = read_cameras(p)?;
+            let (mut c, repeated) = read_cameras(p)?;
             repeated_rows += repeated;
+            if let Some(cp) = pose_covariance_path {
+                for (frame, (at, prior)) in read_pose_covariances(cp)? {
+                    let Some(cam) = c.get_mut(&frame) else {
+                        return Err(bad(
+                            cp,
+                            at,
+                            "frame",
+                            format!("frame {frame} is not in the cameras file {}", p.display()),
+                        ));
+                    };
+                    cam.pose_prior = Some(prior);
+                }
+            }
             Some(c)
         }
-        None => None,
+        None => {
+            if let Some(cp) = pose_covariance_path {
+                return Err(bad(
+                    cp,
+                    WHOLE_FILE,
+                    "frame",
+                    "pose covariances need the cameras file they belong to (--cameras)",
+                ));
+            }
+            None
+        }
     };
     let path = tracks_path;
     let mut rec = csv::ByteRecord::new();
@@ -317,7 +402,7 @@ pub fn import_csv_noted(
     let mut frame_set: BTreeSet<u64> = BTreeSet::new();
     let mut point_set: HashSet<u64> = HashSet::new();
     while next_record(path, &mut reader, &mut rec)? {
-        let line = rec.position().map_or(0, |p| p.line());
+        let line = place(rec.position());
         let frame_id = parse_integer(path, line, "frame", field(&rec, c_frame))?;
         let point_id = parse_integer(path, line, "point", field(&rec, c_point))?;
         match &cameras {
@@ -352,7 +437,7 @@ pub fn import_csv_noted(
     let mut matrix = TrajectoryMatrix::new(frame_ids.len(), point_ids.len());
     let (mut reader, _) = open_csv(path, &TRACK_COLUMNS)?;
     while next_record(path, &mut reader, &mut rec)? {
-        let line = rec.position().map_or(0, |p| p.line());
+        let line = place(rec.position());
         let frame_id = parse_integer(path, line, "frame", field(&rec, c_frame))?;
         let point_id = parse_integer(path, line, "point", field(&rec, c_point))?;
         let (Some(&f), Some(&p)) = (frame_of.get(&frame_id), point_of.get(&point_id)) else {
@@ -365,13 +450,13 @@ pub fn import_csv_noted(
         let u = parse_float(path, line, "u", raw_u)?;
         let v = parse_float(path, line, "v", raw_v)?;
         if matrix.is_visible(f, p) {
-            let first = first_sighting_line(path, frame_id, point_id);
+            let first = first_sighting(path, frame_id, point_id).record;
             return Err(bad(
                 path,
                 line,
                 "point",
                 format!(
-                    "duplicate sighting of point {point_id} in frame {frame_id} (first on line {first})"
+                    "duplicate sighting of point {point_id} in frame {frame_id} (first in record {first})"
                 ),
             ));
         }
@@ -424,6 +509,75 @@ pub const PRIOR_ATTITUDE_COLUMN: &str = "sigma_att_deg";
 /// The optional cameras.csv column of the position standard deviation, units per axis.
 pub const PRIOR_POSITION_COLUMN: &str = "sigma_pos_units";
 
+/// The pose axes of the covariance side file, in [`PosePrior`]'s order: the attitude error
+/// (radians, about w's axes) and the position error (units, along w's axes).
+pub const POSE_AXES: [&str; 6] = ["att_x", "att_y", "att_z", "pos_x", "pos_y", "pos_z"];
+
+/// The covariance side file's column of entry (`i`, `j`), `i ≤ j`: `cov_att_x_pos_y`.
+pub fn pose_covariance_column(i: usize, j: usize) -> String {
+    let (a, b) = (i.min(j), i.max(j));
+    format!("cov_{}_{}", POSE_AXES[a], POSE_AXES[b])
+}
+
+/// Reads the side file of full pose covariances, `frame` and the 21 upper-triangle entries
+/// `cov_<a>_<b>` of the 6 × 6 covariance over (att_x, att_y, att_z, pos_x, pos_y, pos_z) in
+/// rad², rad·units and units² ([`PosePrior`]'s convention). Every entry is required; the
+/// matrix must be symmetric positive semi-definite (it is symmetric by construction); a frame
+/// may appear once, or again with the same matrix. By frame, with each row's place.
+pub fn read_pose_covariances(
+    path: &Path,
+) -> Result<BTreeMap<u64, (Place, PosePrior)>, ImportError> {
+    let mut names = vec!["frame".to_string()];
+    for i in 0..6 {
+        for j in i..6 {
+            names.push(pose_covariance_column(i, j));
+        }
+    }
+    let required: Vec<&str> = names.iter().map(String::as_str).collect();
+    let t = Table::read(path, &required)?;
+    let mut out: BTreeMap<u64, (Place, PosePrior)> = BTreeMap::new();
+    for (line, rec) in &t.rows {
+        let line = *line;
+        let frame = t.integer(line, rec, "frame")?;
+        let mut covariance = [[0.0; 6]; 6];
+        for i in 0..6 {
+            for j in i..6 {
+                let v = t.float(line, rec, &pose_covariance_column(i, j))?;
+                covariance[i][j] = v;
+                covariance[j][i] = v;
+            }
+        }
+        let prior = PosePrior { covariance };
+        if let Some(problem) = prior.problem() {
+            return Err(bad(
+                path,
+                line,
+                "row",
+                format!("the covariance of frame {frame} {problem}"),
+            ));
+        }
+        match out.get(&frame) {
+            Some((_, first)) if *first == prior => {}
+            Some((first, _)) => {
+                return Err(bad(
+                    path,
+                    line,
+                    "frame",
+                    format!(
+                        "frame {frame} has two different covariances (the first in record {}); \
+                         give one per frame",
+                        first.record
+                    ),
+                ));
+            }
+            None => {
+                out.insert(frame, (line, prior));
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// The cameras by frame, and the number of rows repeating an earlier row's camera exactly.
 fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportError> {
     let cols = [
@@ -445,11 +599,10 @@ fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportErr
         ),
     ];
     let has_prior = prior_columns.iter().any(|(c, ..)| t.index(c).is_some());
-    let mut out: BTreeMap<u64, (u64, Camera)> = BTreeMap::new();
+    let mut out: BTreeMap<u64, (Place, Camera)> = BTreeMap::new();
     let mut repeated = 0;
-    for (record, (line, rec)) in t.rows.iter().enumerate() {
+    for (line, rec) in &t.rows {
         let line = *line;
-        let record = record + 1;
         let frame = t.integer(line, rec, "frame")?;
         let f = |name: &str| t.float(line, rec, name);
         let (qw, qx, qy, qz) = (f("qw")?, f("qx")?, f("qy")?, f("qz")?);
@@ -519,7 +672,7 @@ fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportErr
                             name,
                             format!(
                                 "`{raw}` is not a standard deviation (a finite number ≥ 0 {unit}); \
-                                 record {record} of the file, frame {frame}; leave the cell empty \
+                                 frame {frame}; leave the cell empty \
                                  for the default {default} {unit}"
                             ),
                         ));
@@ -545,8 +698,9 @@ fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportErr
                     line,
                     "frame",
                     format!(
-                        "frame {frame} has two different cameras (the first on line {first_line}); \
-                         give one pose per frame"
+                        "frame {frame} has two different cameras (the first in record {}); \
+                         give one pose per frame",
+                        first_line.record
                     ),
                 ));
             }
@@ -568,9 +722,9 @@ fn read_labels(
     point_idx: &BTreeMap<u64, usize>,
 ) -> Result<(GroundTruth, usize, usize), ImportError> {
     let t = Table::read(path, &["point", "part"])?;
-    let mut labels: Vec<Option<(u64, u64)>> = vec![None; point_idx.len()];
+    let mut labels: Vec<Option<(u64, Place)>> = vec![None; point_idx.len()];
     // Points absent from the tracks are still checked against themselves.
-    let mut extra: HashMap<u64, (u64, u64)> = HashMap::new();
+    let mut extra: HashMap<u64, (u64, Place)> = HashMap::new();
     let mut repeated = 0;
     for (line, rec) in &t.rows {
         let point = t.integer(*line, rec, "point")?;
@@ -587,8 +741,9 @@ fn read_labels(
                     *line,
                     "part",
                     format!(
-                        "point {point} is labelled {part} here and {first} on line {first_line}; \
-                         give each point one part"
+                        "point {point} is labelled {part} here and {first} in record {}; \
+                         give each point one part",
+                        first_line.record
                     ),
                 ));
             }
@@ -607,7 +762,7 @@ fn read_labels(
             .map_or(0, |(id, _)| *id);
         return Err(bad(
             path,
-            0,
+            WHOLE_FILE,
             "point",
             format!("point {id} of the tracks has no label; label every point"),
         ));
@@ -832,7 +987,7 @@ pub fn read_matrix(path: &Path) -> Result<DenseMatrix, ImportError> {
         let a = ndarray::Array2::<f64>::read_npy(std::io::BufReader::new(file)).map_err(|e| {
             bad(
                 path,
-                0,
+                WHOLE_FILE,
                 "array",
                 format!("not a 2-D float64 .npy array: {e}"),
             )
@@ -856,7 +1011,10 @@ pub fn read_matrix(path: &Path) -> Result<DenseMatrix, ImportError> {
         if *cols.get_or_insert(fields.len()) != fields.len() {
             return Err(bad(
                 path,
-                i as u64 + 1,
+                Place {
+                    record: i as u64 + 1,
+                    line: i as u64 + 1,
+                },
                 "row",
                 format!(
                     "has {} fields, the first row has {}",
@@ -872,7 +1030,10 @@ pub fn read_matrix(path: &Path) -> Result<DenseMatrix, ImportError> {
                 let v: f64 = f.parse().map_err(|_| {
                     bad(
                         path,
-                        i as u64 + 1,
+                        Place {
+                            record: i as u64 + 1,
+                            line: i as u64 + 1,
+                        },
                         &format!("{}", j + 1),
                         format!("`{f}` is not a number"),
                     )
@@ -880,7 +1041,10 @@ pub fn read_matrix(path: &Path) -> Result<DenseMatrix, ImportError> {
                 if !v.is_finite() {
                     return Err(bad(
                         path,
-                        i as u64 + 1,
+                        Place {
+                            record: i as u64 + 1,
+                            line: i as u64 + 1,
+                        },
                         &format!("{}", j + 1),
                         format!("`{f}` is not finite; leave the field empty for missing"),
                     ));

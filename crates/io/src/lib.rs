@@ -11,7 +11,7 @@
 //! | bytes | field |
 //! |-------|-------|
 //! | 4     | magic `ASFM` |
-//! | 2     | format version ([`FORMAT_VERSION`], 4) |
+//! | 2     | format version ([`FORMAT_VERSION`], 5) |
 //! | 2     | artifact kind code ([`asfm_types::ArtifactKind::code`]) |
 //! | 4     | header length in bytes, including this prefix and the header checksum |
 //! | 2 + n | producing stage name (u16 length, UTF-8) |
@@ -62,8 +62,8 @@ pub use container::{
     encode, parse_header, read_artifact, read_header, write_artifact,
 };
 pub use import::{
-    CsvImport, DenseMatrix, ImportError, MatImport, import_csv, import_csv_noted, import_mat,
-    read_matrix,
+    CsvImport, DenseMatrix, ImportError, MatImport, POSE_AXES, Place, import_csv, import_csv_noted,
+    import_mat, pose_covariance_column, read_matrix, read_pose_covariances,
 };
 pub use inspect::{InspectReport, inspect};
 pub use mat::{MatError, MatFile, MatVariable, read_mat};

@@ -104,17 +104,21 @@ fn rows_in_any_order_and_labels_give_a_labels_only_truth() {
     assert!(truth.w_from_part.is_none());
 }
 
-fn expect_bad(err: ImportError, file: &str, line: u64, column: &str, words: &str) {
+/// `record` is 1-based with the header not counted (0 = the header); the line is the
+/// record's + 1 in these single-line-record files.
+fn expect_bad(err: ImportError, file: &str, record: u64, column: &str, words: &str) {
     let msg = err.to_string();
     match &err {
         ImportError::Bad {
             path,
-            line: l,
+            record: r,
+            line,
             column: c,
             problem,
         } => {
             assert!(path.ends_with(file), "{msg}");
-            assert_eq!(*l, line, "{msg}");
+            assert_eq!(*r, record, "{msg}");
+            assert_eq!(*line, record + 1, "{msg}");
             assert_eq!(c, column, "{msg}");
             assert!(problem.contains(words), "{msg}");
         }
@@ -130,49 +134,49 @@ fn each_bad_input_is_named_by_file_line_and_column() {
     let c = write(d, "cameras.csv", &cams);
 
     let e = import_csv(&write(d, "a.csv", "frame,point,u\n0,1,2\n"), None, None).unwrap_err();
-    expect_bad(e, "a.csv", 1, "v", "missing");
+    expect_bad(e, "a.csv", 0, "v", "missing");
     let e = import_csv(
         &write(d, "b.csv", "frame,point,u,v\n0,1,2,3\n0,2,x7,3\n"),
         None,
         None,
     )
     .unwrap_err();
-    expect_bad(e, "b.csv", 3, "u", "not a number");
+    expect_bad(e, "b.csv", 2, "u", "not a number");
     let e = import_csv(
         &write(d, "c.csv", "frame,point,u,v\n0,1,NaN,3\n"),
         None,
         None,
     )
     .unwrap_err();
-    expect_bad(e, "c.csv", 2, "u", "not finite");
+    expect_bad(e, "c.csv", 1, "u", "not finite");
     let e = import_csv(
         &write(d, "d.csv", "frame,point,u,v\n0,1,2,inf\n"),
         None,
         None,
     )
     .unwrap_err();
-    expect_bad(e, "d.csv", 2, "v", "not finite");
+    expect_bad(e, "d.csv", 1, "v", "not finite");
     let e = import_csv(
         &write(d, "e.csv", "frame,point,u,v\n0,1,2,3\n1,1,2,3\n0,1,4,5\n"),
         None,
         None,
     )
     .unwrap_err();
-    expect_bad(e, "e.csv", 4, "point", "duplicate");
+    expect_bad(e, "e.csv", 3, "point", "duplicate");
     let e = import_csv(
         &write(d, "f.csv", "frame,point,u,v\n0,1,2,3\n7,1,2,3\n"),
         Some(&c),
         None,
     )
     .unwrap_err();
-    expect_bad(e, "f.csv", 3, "frame", "no camera");
+    expect_bad(e, "f.csv", 2, "frame", "no camera");
     let e = import_csv(
         &write(d, "g.csv", "frame,point,u,v\n-1,1,2,3\n"),
         None,
         None,
     )
     .unwrap_err();
-    expect_bad(e, "g.csv", 2, "frame", "integer");
+    expect_bad(e, "g.csv", 1, "frame", "integer");
 
     let mut lines: Vec<String> = cams.lines().map(String::from).collect();
     let mut fields: Vec<String> = lines[2].split(',').map(String::from).collect();
@@ -183,7 +187,7 @@ fn each_bad_input_is_named_by_file_line_and_column() {
     expect_bad(
         import_csv(&t, Some(&bad_q), None).unwrap_err(),
         "badq.csv",
-        3,
+        2,
         "qw",
         "norm",
     );
@@ -192,9 +196,9 @@ fn each_bad_input_is_named_by_file_line_and_column() {
     expect_bad(
         import_csv(&t, None, Some(&l)).unwrap_err(),
         "labels.csv",
-        4,
+        3,
         "part",
-        "point 1 is labelled 2 here and 0 on line 2",
+        "point 1 is labelled 2 here and 0 in record 1",
     );
 
     let ragged = write(d, "ragged.csv", "frame,point,u,v\n0,1,2\n");
@@ -243,16 +247,16 @@ fn never_seen_points_and_camera_poses_survive_export_then_import_bit_for_bit() {
     expect_bad(
         import_csv(&dup, None, None).unwrap_err(),
         "dup.csv",
-        6,
+        5,
         "point",
-        "point 1 in frame 1 (first on line 3)",
+        "point 1 in frame 1 (first in record 2)",
     );
     // A half-empty sighting is still an error.
     let half = write(dir.path(), "half.csv", "frame,point,u,v\n0,1,,3\n");
     expect_bad(
         import_csv(&half, None, None).unwrap_err(),
         "half.csv",
-        2,
+        1,
         "u",
         "not a number",
     );
@@ -323,8 +327,8 @@ fn a_bad_prior_value_names_the_line_the_column_and_the_record() {
     for f in [3, 4] {
         cams.push_str(&format!("{f}{}\n", &first[1..]));
     }
-    // The fourth record is the fifth line (the header is line 1): `sed -n 5p` shows it, and
-    // the error says `:5` and names record 4 and its frame.
+    // The fourth record is the fifth line (the header is line 1): the error says `:4`, names
+    // its frame, and says `(line 5)`, the line `sed -n 5p` shows.
     for bad in ["-0.01", "x", "NaN", "inf"] {
         let c = write(
             d,
@@ -341,12 +345,12 @@ fn a_bad_prior_value_names_the_line_the_column_and_the_record() {
         let e = import_csv(&t, Some(&c), None).unwrap_err();
         let msg = e.to_string();
         assert!(
-            msg.contains("cameras.csv:5: column `sigma_att_deg`"),
+            msg.contains("cameras.csv:4: column `sigma_att_deg`"),
             "{msg}"
         );
-        assert!(msg.contains("record 4"), "{msg}");
+        assert!(msg.contains("(line 5)"), "{msg}");
         assert!(msg.contains("frame 3"), "{msg}");
-        expect_bad(e, "cameras.csv", 5, "sigma_att_deg", "standard deviation");
+        expect_bad(e, "cameras.csv", 4, "sigma_att_deg", "standard deviation");
     }
 }
 
@@ -357,7 +361,7 @@ fn labels_for_untracked_points_are_accepted_and_counted() {
     let t = write(d, "t.csv", "frame,point,u,v\n0,4,1,2\n0,8,3,4\n");
     // Points 5, 6 and 7 are model points never tracked; 8 is labelled twice alike.
     let l = write(d, "l.csv", "point,part\n4,2\n5,2\n6,9\n8,0\n7,1\n8,0\n");
-    let i = import_csv_noted(&t, None, Some(&l)).unwrap();
+    let i = import_csv_noted(&t, None, Some(&l), None).unwrap();
     assert_eq!(i.labels_without_tracks, 3);
     assert_eq!(i.repeated_rows, 1);
     let truth = i.truth.as_ref().unwrap();
@@ -376,9 +380,9 @@ fn labels_for_untracked_points_are_accepted_and_counted() {
     expect_bad(
         import_csv(&t, None, Some(&l)).unwrap_err(),
         "l2.csv",
-        5,
+        4,
         "part",
-        "point 5 is labelled 3 here and 1 on line 4",
+        "point 5 is labelled 3 here and 1 in record 3",
     );
 }
 
@@ -396,7 +400,7 @@ fn cameras_for_frames_without_sightings_are_accepted_and_counted() {
     }
     cams.push_str(&format!("{first}\n"));
     let c = write(d, "cameras.csv", &cams);
-    let i = import_csv_noted(&t, Some(&c), None).unwrap();
+    let i = import_csv_noted(&t, Some(&c), None, None).unwrap();
     assert_eq!(i.cameras_without_tracks, 2);
     assert_eq!(i.repeated_rows, 1);
     assert_eq!(i.observations.frames(), 5);
@@ -416,12 +420,92 @@ fn cameras_for_frames_without_sightings_are_accepted_and_counted() {
     let mut moved: Vec<String> = first.split(',').map(String::from).collect();
     moved[2] = "-24.5".into(); // px
     let c2 = write(d, "c2.csv", &format!("{cams}{}\n", moved.join(",")));
-    let lines = std::fs::read_to_string(&c2).unwrap().lines().count() as u64;
+    let records = std::fs::read_to_string(&c2).unwrap().lines().count() as u64 - 1;
     expect_bad(
         import_csv(&t, Some(&c2), None).unwrap_err(),
         "c2.csv",
-        lines,
+        records,
         "frame",
-        "frame 0 has two different cameras (the first on line 2)",
+        "frame 0 has two different cameras (the first in record 1)",
     );
+}
+
+/// A full covariance with cross terms: `A Aᵀ` for a lower-triangular `A` that differs per
+/// frame (symmetric positive definite, not a multiple of the identity).
+fn full_covariance(f: usize) -> PosePrior {
+    let a = nalgebra::Matrix6::<f64>::from_fn(|i, j| {
+        if j > i {
+            0.0
+        } else {
+            let scale = if i < 3 { 1e-3 } else { 1e-2 };
+            scale * (1.0 + 0.1 * (i + 2 * j + f) as f64) / (1 + i + j) as f64
+        }
+    });
+    let c = a * a.transpose();
+    PosePrior {
+        covariance: std::array::from_fn(|i| std::array::from_fn(|j| c[(i, j)])),
+    }
+}
+
+#[test]
+fn the_pose_covariance_side_file_round_trips_and_names_bad_records() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let mut obs = scene();
+    for (f, c) in obs.cameras.as_mut().unwrap().iter_mut().enumerate() {
+        c.pose_prior = Some(full_covariance(f));
+    }
+    let t = write(d, "tracks.csv", &tracks_csv(&obs));
+    let c = write(d, "cameras.csv", &cameras_csv(&obs).unwrap());
+    let side = asfm_io::export::pose_covariance_csv(&obs).unwrap();
+    let p = write(d, "pose_covariance.csv", &side);
+    // The σ columns alone keep only the RMS; the side file keeps every entry bit for bit.
+    let rms = import_csv_noted(&t, Some(&c), None, None).unwrap();
+    assert_ne!(rms.observations.cameras, obs.cameras);
+    let full = import_csv_noted(&t, Some(&c), None, Some(&p)).unwrap();
+    assert_eq!(full.observations.cameras, obs.cameras);
+
+    // A matrix that is not positive semi-definite: record 3 (line 4), named with its frame.
+    let mut rows: Vec<String> = side.lines().map(String::from).collect();
+    let header: Vec<&str> = rows[0].split(',').collect();
+    let col = header.iter().position(|h| *h == "cov_att_x_att_y").unwrap();
+    let mut fields: Vec<String> = rows[3].split(',').map(String::from).collect();
+    fields[col] = "1".into();
+    rows[3] = fields.join(",");
+    let bad_psd = write(d, "psd.csv", &(rows.join("\n") + "\n"));
+    let e = import_csv_noted(&t, Some(&c), None, Some(&bad_psd)).unwrap_err();
+    assert!(e.to_string().contains("psd.csv:3:"), "{e}");
+    assert!(e.to_string().contains("(line 4)"), "{e}");
+    expect_bad(
+        e,
+        "psd.csv",
+        3,
+        "row",
+        "frame 2 is not positive semi-definite",
+    );
+
+    // A value that is not a number names its column.
+    fields[col] = "x".into();
+    rows[3] = fields.join(",");
+    let bad_num = write(d, "num.csv", &(rows.join("\n") + "\n"));
+    let e = import_csv_noted(&t, Some(&c), None, Some(&bad_num)).unwrap_err();
+    expect_bad(e, "num.csv", 3, "cov_att_x_att_y", "not a number");
+
+    // A missing entry, a frame the cameras do not have, and a side file without cameras.
+    let short = write(d, "short.csv", "frame,cov_att_x_att_x\n0,1e-6\n");
+    let e = import_csv_noted(&t, Some(&c), None, Some(&short)).unwrap_err();
+    expect_bad(e, "short.csv", 0, "cov_att_x_att_y", "missing");
+    let extra_frame = side.lines().nth(1).unwrap().replacen('0', "99", 1);
+    let extra = write(d, "extra.csv", &format!("{side}{extra_frame}\n"));
+    let e = import_csv_noted(&t, Some(&c), None, Some(&extra)).unwrap_err();
+    let records = side.lines().count() as u64;
+    expect_bad(
+        e,
+        "extra.csv",
+        records,
+        "frame",
+        "frame 99 is not in the cameras file",
+    );
+    let e = import_csv_noted(&t, None, None, Some(&p)).unwrap_err();
+    assert!(e.to_string().contains("need the cameras file"), "{e}");
 }

@@ -29,6 +29,7 @@ fn main() -> anyhow::Result<()> {
         observations: &obs,
         merged: &merged,
         chain: &chain,
+        pose_draws: &[],
     };
     let t0 = std::time::Instant::now();
     // `--no-restarts` turns articulate's hinge restarts off.

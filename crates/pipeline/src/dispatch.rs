@@ -158,10 +158,17 @@ pub(crate) fn produce(
             store.load::<KinematicChain>("chain")?;
             store.load_opt::<RaySpace>("rayspace")?;
             let observations = &stage_observations(store)?;
+            // The refined cameras' joint posterior draws, when stage_observations used them.
+            let pose_draws = store
+                .peek::<RaySpace>("rayspace")
+                .and_then(|r| r.refinement.as_ref())
+                .filter(|r| observations.cameras.as_deref() == Some(r.cameras.as_slice()))
+                .map_or(&[][..], |r| r.posterior_draws.as_slice());
             let input = asfm_articulate::Input {
                 observations,
                 merged: need!(store, Merged, "merged"),
                 chain: need!(store, KinematicChain, "chain"),
+                pose_draws,
             };
             let out =
                 asfm_articulate::run(&input, &config.articulate, progress).map_err(|e| err(&e))?;

@@ -319,6 +319,13 @@ pub struct Params<L = PxLevel> {
     pub refine_rounds: usize,
     /// Levenberg-Marquardt iterations per adjustment at most, ≥ 1. Default 10.
     pub refine_max_iterations: usize,
+    /// Joint draws from the last adjustment's posterior kept in the artifact
+    /// ([`asfm_types::CameraRefinement::posterior_draws`]): articulate re-fits with them to
+    /// carry the poses' uncertainty, cross-frame terms included, into the joints'. ≥ 0;
+    /// default 6 (articulate's `pose_samples`).
+    pub refine_draws: usize,
+    /// The ChaCha8 seed of those draws (stream = draw). Default 0.
+    pub refine_draw_seed: u64,
 }
 
 /// [`Params`] with every pixel level resolved (what the method runs on).
@@ -357,6 +364,8 @@ impl Params {
             refine_cameras: self.refine_cameras,
             refine_rounds: self.refine_rounds,
             refine_max_iterations: self.refine_max_iterations,
+            refine_draws: self.refine_draws,
+            refine_draw_seed: self.refine_draw_seed,
         }
     }
 
@@ -410,6 +419,8 @@ impl Default for Params {
             refine_cameras: true,
             refine_rounds: 3,
             refine_max_iterations: 10,
+            refine_draws: 6,
+            refine_draw_seed: 0,
         }
     }
 }
@@ -1351,6 +1362,8 @@ fn refine_cameras(
         noise_px: params.noise_px,
         huber_px: chi2_quantile(2.0, params.reprojection_z).sqrt() * params.noise_px,
         max_iterations: params.refine_max_iterations,
+        draws: params.refine_draws,
+        draw_seed: params.refine_draw_seed,
     };
     let static_track = |s: &Scored| match s.triangulation {
         Triangulation::Point { p_in_w, min_depth } if min_depth > 0.0 && s.frames.len() >= 3 => {
@@ -1451,6 +1464,7 @@ fn refine_cameras(
             sightings: adj.sightings,
             downweighted: adj.downweighted,
             rms_px: adj.rms_px,
+            posterior_draws: adj.draws,
         },
         pose_px,
     ))

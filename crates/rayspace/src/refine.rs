@@ -50,6 +50,10 @@ pub struct AdjustParams {
     pub huber_px: f64,
     /// Levenberg-Marquardt iterations at most (accepted or not).
     pub max_iterations: usize,
+    /// Joint draws from the posterior to return ([`Adjusted::draws`]).
+    pub draws: usize,
+    /// The ChaCha8 seed of those draws (stream = draw).
+    pub draw_seed: u64,
 }
 
 /// The result of [`adjust`].
@@ -72,6 +76,10 @@ pub struct Adjusted {
     /// marginal covariance in the cameras also holds the gauge (a common motion of every pose
     /// and point that only the priors fix), which moves no pixel relative to the body.
     pub conditional: Vec<Matrix6<f64>>,
+    /// Joint draws of the poses' error from the posterior, per draw per frame `(δθ, δC)`:
+    /// `x = L⁻ᵀ n` with `S = L Lᵀ` the reduced system and `n` standard normal, so that
+    /// `Cov x = S⁻¹`, cross-frame terms included.
+    pub draws: Vec<Vec<[f64; 6]>>,
 }
 
 /// The prior information `Λ = (Σ + ε)⁻¹`; ε = (10⁻⁷ rad)² and (10⁻⁷ units)² keeps an exact
@@ -385,7 +393,8 @@ pub fn adjust(
     }
     // The posterior: the undamped reduced system at the solution.
     let (_, n1, ss1, down) = cost(&state, given, &info, tracks, p);
-    let (covariance, conditional) = posterior(&state, given, &info, tracks, p)?;
+    let post = posterior(&state, given, &info, tracks, p)?;
+    let (covariance, conditional) = (post.marginal, post.conditional);
     let cameras = (0..nf)
         .map(|f| {
             let mut c = given[f].clone();
@@ -414,21 +423,31 @@ pub fn adjust(
         downweighted: down,
         rms_px: [rms0, (ss1 / n1.max(1) as f64).sqrt()],
         conditional,
+        draws: post.draws,
     })
 }
 
 /// One 6 × 6 covariance per frame.
 type Covariances = Vec<Matrix6<f64>>;
 
-/// The 6 × 6 marginal covariance of every pose at `state` (diagonal blocks of the inverse of
-/// the undamped reduced system) and its conditional covariance given the points (`U_f⁻¹`).
+/// The posterior of the poses at a solution, the points marginalized.
+struct Posterior {
+    /// The 6 × 6 marginal covariance of every pose (diagonal blocks of `S⁻¹`).
+    marginal: Covariances,
+    /// The covariance of every pose given the points (`U_f⁻¹`).
+    conditional: Covariances,
+    /// `AdjustParams::draws` joint draws from `N(0, S⁻¹)`.
+    draws: Vec<Vec<[f64; 6]>>,
+}
+
+/// The posterior at `state` from the undamped reduced system `S`.
 fn posterior(
     state: &State,
     given: &[Camera],
     info: &[Matrix6<f64>],
     tracks: &[StaticTrack],
     p: &AdjustParams,
-) -> Option<(Covariances, Covariances)> {
+) -> Option<Posterior> {
     let nf = given.len();
     let n = 6 * nf;
     let inv_var = 1.0 / (p.noise_px * p.noise_px);
@@ -470,13 +489,31 @@ fn posterior(
         })
         .collect();
     s -= &g * g.transpose();
-    let inv = s.cholesky()?.inverse();
-    Some((
-        (0..nf)
+    let ch = s.cholesky()?;
+    let draws = (0..p.draws)
+        .map(|d| {
+            use rand::SeedableRng;
+            use rand_distr::Distribution;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(p.draw_seed);
+            rng.set_stream(d as u64);
+            let z = DVector::from_fn(n, |_, _| rand_distr::StandardNormal.sample(&mut rng));
+            // Lᵀ x = z: Cov x = L⁻ᵀ L⁻¹ = S⁻¹.
+            let x = ch.l_dirty().tr_solve_lower_triangular(&z)?;
+            Some(
+                (0..nf)
+                    .map(|f| std::array::from_fn(|k| x[6 * f + k]))
+                    .collect(),
+            )
+        })
+        .collect::<Option<Vec<_>>>()?;
+    let inv = ch.inverse();
+    Some(Posterior {
+        marginal: (0..nf)
             .map(|f| inv.fixed_view::<6, 6>(6 * f, 6 * f).into_owned())
             .collect(),
         conditional,
-    ))
+        draws,
+    })
 }
 
 #[cfg(test)]

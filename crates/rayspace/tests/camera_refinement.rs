@@ -166,3 +166,57 @@ fn exact_poses_and_refinement_off_leave_the_cameras_alone() {
     .unwrap();
     assert!(rays.refinement.is_none());
 }
+
+#[test]
+fn posterior_draws_have_the_refined_poses_covariance() {
+    let out = scene(0.05, 0.05, 0.0);
+    let obs = &out.observations;
+    let params = Params {
+        refine_draws: 300,
+        ..Params::default()
+    };
+    let input = Input {
+        observations: obs,
+        noise_px: Some(0.5),
+    };
+    let rays = run(&input, &params, &NoProgress).unwrap();
+    let r = rays.refinement.as_ref().expect("noisy poses are refined");
+    assert_eq!(r.posterior_draws.len(), 300);
+    assert!(r.posterior_draws.iter().all(|d| d.len() == r.cameras.len()));
+    // Per frame, the draws' covariance is the stated marginal posterior: the mean over frames
+    // of tr(Σ_f⁻¹ C_f) / 6 is 1 (C_f the draws' second moment; 300 draws give it to ~5 %).
+    // Drawing x = L n instead of L⁻ᵀ n would give S, not S⁻¹, off by orders of magnitude.
+    let mut ratio = 0.0;
+    for (f, cam) in r.cameras.iter().enumerate() {
+        let p = cam.pose_prior.unwrap();
+        let sigma = nalgebra::Matrix6::from_fn(|i, j| p.covariance[i][j]);
+        let mut c = nalgebra::Matrix6::<f64>::zeros();
+        for d in &r.posterior_draws {
+            let x = nalgebra::Vector6::from_row_slice(&d[f]);
+            c += x * x.transpose();
+        }
+        c /= r.posterior_draws.len() as f64;
+        ratio += (sigma.try_inverse().unwrap() * c).trace() / 6.0;
+    }
+    ratio /= r.cameras.len() as f64;
+    assert!(
+        (0.85..1.15).contains(&ratio),
+        "draws / posterior {ratio:.3}"
+    );
+    // The draws come from the seed: the same seed gives the same draws, another seed others.
+    let again = run(&input, &params, &NoProgress).unwrap();
+    assert_eq!(
+        again.refinement.as_ref().unwrap().posterior_draws,
+        r.posterior_draws
+    );
+    let other = run(
+        &input,
+        &Params {
+            refine_draw_seed: 1,
+            ..params.clone()
+        },
+        &NoProgress,
+    )
+    .unwrap();
+    assert_ne!(other.refinement.unwrap().posterior_draws, r.posterior_draws);
+}

@@ -66,6 +66,13 @@ pub struct CameraRefinement {
     /// RMS reprojection error of the static points before (given cameras, points
     /// triangulated from them) and after the last adjustment, pixels.
     pub rms_px: [f64; 2],
+    /// Joint draws of every frame's pose error from the last adjustment's posterior (the
+    /// points marginalized), so that later stages can propagate the poses' uncertainty with
+    /// its cross-frame terms: the common (gauge) motion and the shared main-body structure
+    /// move every frame together. Per draw, per frame, `(δθ, δC)` in the convention of
+    /// [`crate::PosePrior`]: the drawn camera is `R = exp([δθ]×) R_refined`,
+    /// `C = C_refined + δC`. Added in artifact format version 5.
+    pub posterior_draws: Vec<Vec<[f64; 6]>>,
 }
 
 /// The rayspace artifact: one entry per point.
@@ -137,6 +144,20 @@ impl Artifact for RaySpace {
                     || "holds a non-finite number".into(),
                 )?;
             }
+            for (d, draw) in r.posterior_draws.iter().enumerate() {
+                ensure(
+                    draw.len() == r.cameras.len(),
+                    k,
+                    || format!("refinement.posterior_draws[{d}]"),
+                    || "needs one entry per refined camera".into(),
+                )?;
+                ensure(
+                    draw.iter().flatten().all(|x| x.is_finite()),
+                    k,
+                    || format!("refinement.posterior_draws[{d}]"),
+                    || "holds a non-finite number".into(),
+                )?;
+            }
         }
         Ok(())
     }
@@ -175,6 +196,10 @@ impl Artifact for RaySpace {
                     r.rms_px[1],
                     rms(0).to_degrees(),
                     rms(3)
+                ));
+                lines.push(format!(
+                    "posterior draws of the poses: {}",
+                    r.posterior_draws.len()
                 ));
             }
         }
