@@ -81,7 +81,7 @@ use pairwise::{BicScores, EdgeData, PrismaticFit, RevoluteFit};
 use serde::{Deserialize, Serialize};
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 4;
+pub const STAGE_VERSION: u32 = 5;
 
 /// The artifacts articulate reads.
 #[derive(Debug, Clone, Copy)]
@@ -521,7 +521,8 @@ fn independent_draw(
     priors
         .iter()
         .map(|p| {
-            let mut cov = nalgebra::Matrix6::from_fn(|i, j| p.covariance[i][j]);
+            let m = p.marginal();
+            let mut cov = nalgebra::Matrix6::from_fn(|i, j| m[i][j]);
             cov += nalgebra::Matrix6::identity() * 1e-30;
             let n = nalgebra::Vector6::from_fn(|_, _| normal(rng));
             let x = cov
@@ -683,6 +684,7 @@ fn pose_spread(
         };
         j.axis_std_rad = j.axis_std_rad.map(|s| s.hypot(spread.axis_rad));
         j.location_std = j.location_std.map(|s| s.hypot(spread.location));
+        j.range_std = Some(j.range_std.unwrap_or(0.0).hypot(spread.range));
         j.pose_spread = Some(spread);
     }
     Ok(())
@@ -1083,6 +1085,9 @@ fn fit(
             Some(cov) => joint_std(&model, &st, cov, sigma2, k, &obs_frames),
             None => (None, None),
         };
+        let range_std = cov
+            .as_ref()
+            .and_then(|cov| range_std(&model, &jp.q, cov, sigma2, k, &obs_frames));
         let cp_inv = c_from_body[p].inverse();
         model_joints.push(ModelJoint {
             parent: p,
@@ -1102,6 +1107,7 @@ fn fit(
                 None
             },
             pose_spread: None,
+            range_std,
         });
     }
     let w_from_part: Vec<Vec<Iso3>> = (0..frames)
@@ -1184,6 +1190,33 @@ fn placements_of(group: &Group, sightings: &[Vec<(usize, [f64; 2])>]) -> Vec<res
 
 /// Standard deviations of joint k's axis direction (radians) and location across the axis
 /// (units) in w, averaged (as variances) over the observed frames.
+/// The LM standard deviation of a joint's range: the range is `q_max − q_min` over the
+/// observed frames, so its variance is `σ² (C_aa + C_bb − 2 C_ab)` at the two frames a, b
+/// that set it (first order; the choice of the extreme frames is taken as fixed).
+fn range_std(
+    model: &Model<'_>,
+    q: &[f64],
+    cov: &nalgebra::DMatrix<f64>,
+    sigma2: f64,
+    k: usize,
+    frames: &[usize],
+) -> Option<f64> {
+    let by = |better: fn(f64, f64) -> bool| {
+        frames
+            .iter()
+            .copied()
+            .filter(|&f| q.get(f).is_some_and(|x| x.is_finite()))
+            .reduce(|a, b| if better(q[b], q[a]) { b } else { a })
+    };
+    let (hi, lo) = (by(|x, y| x > y)?, by(|x, y| x < y)?);
+    let (a, b) = (model.q_index(k, hi), model.q_index(k, lo));
+    if a >= cov.nrows() || b >= cov.nrows() {
+        return None;
+    }
+    let v = sigma2 * (cov[(a, a)] + cov[(b, b)] - 2.0 * cov[(a, b)]);
+    Some(v.max(0.0).sqrt())
+}
+
 fn joint_std(
     model: &Model<'_>,
     st: &ModelState,

@@ -47,6 +47,14 @@ fn uncertain_poses_widen_the_joint_uncertainty_and_exact_ones_do_not() {
             s.axis_rad
         );
         assert!(u.location_std.unwrap() > e.location_std.unwrap());
+        // The range's σ: the LM's (from the two frames that set the range) ⊕ the spread's.
+        let (ur, er) = (u.range_std.unwrap(), e.range_std.expect("an LM range σ"));
+        assert!(er > 0.0);
+        assert!(
+            (ur - er.hypot(s.range)).abs() < 1e-12 * ur,
+            "{ur} vs {er} ⊕ {}",
+            s.range
+        );
     }
     // Poses known 10 times worse spread the joints more.
     for c in obs.cameras.as_mut().unwrap() {

@@ -29,10 +29,19 @@ pub fn cameras_csv(obs: &Observations) -> Option<String> {
     let cams = obs.cameras.as_ref()?;
     let sun = cams.iter().all(|c| c.sun_in_w.is_some());
     let prior = cams.iter().all(|c| c.pose_prior.is_some());
+    let drift = prior
+        && cams
+            .iter()
+            .any(|c| c.pose_prior.is_some_and(|p| p.has_drift()));
     let mut out = String::from("frame,time_s,px,py,pz,qw,qx,qy,qz,fx,fy,cx,cy,width,height");
     out.push_str(if sun { ",sx,sy,sz" } else { "" });
     out.push_str(if prior {
-        ",sigma_att_deg,sigma_pos_units\n"
+        ",sigma_att_deg,sigma_pos_units"
+    } else {
+        ""
+    });
+    out.push_str(if drift {
+        ",drift_att_deg,drift_pos_units\n"
     } else {
         "\n"
     });
@@ -50,12 +59,12 @@ pub fn cameras_csv(obs: &Observations) -> Option<String> {
         }
         if let (true, Some(p)) = (prior, c.pose_prior) {
             // The RMS per-axis deviations (the full covariance goes to pose_covariance.csv).
-            let _ = write!(
-                out,
-                ",{},{}",
-                p.attitude_sigma_rad().to_degrees(),
-                p.position_sigma()
-            );
+            let (a, c) = p.independent_sigmas();
+            let _ = write!(out, ",{},{}", a.to_degrees(), c);
+            if drift {
+                let (a, c) = p.drift_sigmas();
+                let _ = write!(out, ",{},{}", a.to_degrees(), c);
+            }
         }
         out.push('\n');
     }

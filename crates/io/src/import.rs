@@ -353,8 +353,8 @@ pub fn import_csv(
 /// which go straight into the trajectory matrix, so memory is the matrix alone.
 ///
 /// `pose_covariance_path`, a side file of full 6 × 6 pose covariances per frame
-/// ([`read_pose_covariances`]; it needs the cameras file), replaces the σ columns' prior of
-/// every frame it names.
+/// ([`read_pose_covariances`]; it needs the cameras file), replaces the per-frame covariance
+/// the σ columns give, for every frame it names (a drift from the drift columns stays).
 pub fn import_csv_noted(
     tracks_path: &Path,
     cameras_path: Option<&Path>,
@@ -376,7 +376,10 @@ pub fn import_csv_noted(
                             format!("frame {frame} is not in the cameras file {}", p.display()),
                         ));
                     };
-                    cam.pose_prior = Some(prior);
+                    // The side file gives the per-frame part; a drift stated by the cameras
+                    // file's drift columns stays.
+                    let drift = cam.pose_prior.map_or([[0.0; 6]; 6], |p| p.drift);
+                    cam.pose_prior = Some(PosePrior { drift, ..prior });
                 }
             }
             Some(c)
@@ -508,6 +511,12 @@ pub fn import_csv_noted(
 pub const PRIOR_ATTITUDE_COLUMN: &str = "sigma_att_deg";
 /// The optional cameras.csv column of the position standard deviation, units per axis.
 pub const PRIOR_POSITION_COLUMN: &str = "sigma_pos_units";
+/// The optional cameras.csv column of the attitude drift's standard deviation at the frame
+/// (a random walk from the first frame, shared by the later frames), degrees per axis.
+pub const PRIOR_DRIFT_ATTITUDE_COLUMN: &str = "drift_att_deg";
+/// The optional cameras.csv column of the position drift's standard deviation at the frame,
+/// units per axis.
+pub const PRIOR_DRIFT_POSITION_COLUMN: &str = "drift_pos_units";
 
 /// The pose axes of the covariance side file, in [`PosePrior`]'s order: the attitude error
 /// (radians, about w's axes) and the position error (units, along w's axes).
@@ -547,7 +556,7 @@ pub fn read_pose_covariances(
                 covariance[j][i] = v;
             }
         }
-        let prior = PosePrior { covariance };
+        let prior = PosePrior::independent(covariance);
         if let Some(problem) = prior.problem() {
             return Err(bad(
                 path,
@@ -597,6 +606,8 @@ fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportErr
             PosePrior::DEFAULT_POSITION_UNITS,
             "units",
         ),
+        (PRIOR_DRIFT_ATTITUDE_COLUMN, 0.0, "degrees"),
+        (PRIOR_DRIFT_POSITION_COLUMN, 0.0, "units"),
     ];
     let has_prior = prior_columns.iter().any(|(c, ..)| t.index(c).is_some());
     let mut out: BTreeMap<u64, (Place, Camera)> = BTreeMap::new();
@@ -657,7 +668,7 @@ fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportErr
         };
         // The pose's standard deviations: a column that is absent or a cell that is empty
         // takes the documented default; a value must be a finite number ≥ 0.
-        let mut sigma = [0.0; 2];
+        let mut sigma = [0.0; 4];
         for (k, (name, default, unit)) in prior_columns.iter().enumerate() {
             let raw = t.index(name).and_then(|i| rec.get(i)).unwrap_or("");
             sigma[k] = if raw.is_empty() {
@@ -681,7 +692,13 @@ fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportErr
             };
         }
         let camera = Camera {
-            pose_prior: has_prior.then(|| PosePrior::isotropic(sigma[0], sigma[1])),
+            pose_prior: has_prior.then(|| {
+                let drift = PosePrior::isotropic(sigma[2], sigma[3]).covariance;
+                PosePrior {
+                    drift,
+                    ..PosePrior::isotropic(sigma[0], sigma[1])
+                }
+            }),
             time_s: f("time_s")?,
             w_from_cam: Iso3::from_parts(
                 nalgebra::Translation3::new(f("px")?, f("py")?, f("pz")?),

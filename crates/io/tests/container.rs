@@ -235,6 +235,7 @@ fn every_artifact_kind_round_trips() {
             axis_std_rad: Some(0.01),
             location_std: None,
             pose_spread: None,
+            range_std: None,
         }],
         root: 0,
         w_from_part: vec![vec![Iso3::identity(); 2]; 2],

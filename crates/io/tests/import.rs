@@ -442,9 +442,7 @@ fn full_covariance(f: usize) -> PosePrior {
         }
     });
     let c = a * a.transpose();
-    PosePrior {
-        covariance: std::array::from_fn(|i| std::array::from_fn(|j| c[(i, j)])),
-    }
+    PosePrior::independent(std::array::from_fn(|i| std::array::from_fn(|j| c[(i, j)])))
 }
 
 #[test]
@@ -508,4 +506,73 @@ fn the_pose_covariance_side_file_round_trips_and_names_bad_records() {
     );
     let e = import_csv_noted(&t, None, None, Some(&p)).unwrap_err();
     assert!(e.to_string().contains("need the cameras file"), "{e}");
+}
+
+#[test]
+fn drift_columns_round_trip_and_the_side_file_keeps_the_drift() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let mut obs = scene();
+    let frames = obs.frames();
+    for (f, c) in obs.cameras.as_mut().unwrap().iter_mut().enumerate() {
+        let walked = 0.2 * (f as f64 / (frames - 1) as f64).sqrt();
+        c.pose_prior = Some(PosePrior {
+            drift: PosePrior::isotropic(walked, 0.5 * walked).covariance,
+            ..PosePrior::isotropic(0.01, 0.02)
+        });
+    }
+    let t = write(d, "tracks.csv", &tracks_csv(&obs));
+    let text = cameras_csv(&obs).unwrap();
+    assert!(
+        text.lines()
+            .next()
+            .unwrap()
+            .ends_with(",sigma_att_deg,sigma_pos_units,drift_att_deg,drift_pos_units"),
+        "{text}"
+    );
+    let c = write(d, "cameras.csv", &text);
+    let close = |a: &[[f64; 6]; 6], b: &[[f64; 6]; 6]| {
+        a.iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .all(|(x, y)| (x - y).abs() <= 1e-12 * x.abs().max(1e-300))
+    };
+    let (back, _) = import_csv(&t, Some(&c), None).unwrap();
+    for (a, b) in back
+        .cameras
+        .unwrap()
+        .iter()
+        .zip(obs.cameras.as_ref().unwrap())
+    {
+        let (pa, pb) = (a.pose_prior.unwrap(), b.pose_prior.unwrap());
+        assert!(close(&pa.covariance, &pb.covariance), "{pa:?} vs {pb:?}");
+        assert!(close(&pa.drift, &pb.drift), "{pa:?} vs {pb:?}");
+    }
+    // The side file replaces the per-frame part only: the drift stays.
+    let p = write(
+        d,
+        "pose_covariance.csv",
+        &asfm_io::export::pose_covariance_csv(&obs).unwrap(),
+    );
+    let full = import_csv_noted(&t, Some(&c), None, Some(&p)).unwrap();
+    for (a, b) in full
+        .observations
+        .cameras
+        .unwrap()
+        .iter()
+        .zip(obs.cameras.as_ref().unwrap())
+    {
+        let (pa, pb) = (a.pose_prior.unwrap(), b.pose_prior.unwrap());
+        assert_eq!(pa.covariance, pb.covariance);
+        assert!(close(&pa.drift, &pb.drift));
+    }
+    // A bad drift value names its record and column.
+    let mut rows: Vec<String> = text.lines().map(String::from).collect();
+    let mut fields: Vec<String> = rows[2].split(',').map(String::from).collect();
+    let n = fields.len();
+    fields[n - 2] = "-1".into();
+    rows[2] = fields.join(",");
+    let bad = write(d, "bad_drift.csv", &(rows.join("\n") + "\n"));
+    let e = import_csv(&t, Some(&bad), None).unwrap_err();
+    expect_bad(e, "bad_drift.csv", 2, "drift_att_deg", "standard deviation");
 }

@@ -743,8 +743,8 @@ pub fn run_detailed(
             ev.set(
                 "joints.range_covered",
                 covered(&|e, j| {
-                    j.pose_spread
-                        .map(|s| e.angle_range_error_deg <= s.range.to_degrees())
+                    j.range_std
+                        .map(|s| e.angle_range_error_deg <= s.to_degrees())
                 }),
             );
             if !je.unmatched_found.is_empty() || !je.unmatched_truth.is_empty() {

@@ -202,6 +202,7 @@ pub fn oracle_model(truth: &GroundTruth) -> Result<ArticulatedModel, Error> {
             axis_std_rad: None,
             location_std: None,
             pose_spread: None,
+            range_std: None,
         });
     }
     // A rigid attachment (a part with a parent but no moving joint) gets a rigid joint so
@@ -226,6 +227,7 @@ pub fn oracle_model(truth: &GroundTruth) -> Result<ArticulatedModel, Error> {
                 axis_std_rad: None,
                 location_std: None,
                 pose_spread: None,
+                range_std: None,
             });
         }
     }

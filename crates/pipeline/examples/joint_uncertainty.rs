@@ -78,14 +78,15 @@ fn main() -> anyhow::Result<()> {
                 j.location_std.unwrap_or(f64::NAN),
                 spread.map_or(f64::NAN, |p| p.location),
                 e.angle_range_error_deg,
-                deg(spread.map(|p| p.range)),
+                deg(j.range_std),
                 deg(lm),
             );
             n += 1;
             axis += usize::from(sa.is_some_and(|s| e.axis_error_deg <= s.to_degrees()));
             loc += usize::from(j.location_std.is_some_and(|s| e.location_error <= s));
             range += usize::from(
-                spread.is_some_and(|p| e.angle_range_error_deg <= p.range.to_degrees()),
+                j.range_std
+                    .is_some_and(|s| e.angle_range_error_deg <= s.to_degrees()),
             );
         }
     }

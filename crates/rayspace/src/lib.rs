@@ -120,7 +120,7 @@ use serde::{Deserialize, Serialize};
 use triangulate::Triangulation;
 
 /// Bump when the output changes for the same input and params.
-pub const STAGE_VERSION: u32 = 6;
+pub const STAGE_VERSION: u32 = 7;
 
 /// The artifacts rayspace reads.
 #[derive(Debug, Clone, Copy)]
@@ -1440,8 +1440,8 @@ fn refine_cameras(
         let relative: Vec<PosePrior> = adj
             .conditional
             .iter()
-            .map(|c| PosePrior {
-                covariance: std::array::from_fn(|i| std::array::from_fn(|j| c[(i, j)])),
+            .map(|c| {
+                PosePrior::independent(std::array::from_fn(|i| std::array::from_fn(|j| c[(i, j)])))
             })
             .collect();
         pose_px = pose_pixels(&cams, &relative, &depth);

@@ -82,15 +82,116 @@ pub struct Adjusted {
     pub draws: Vec<Vec<[f64; 6]>>,
 }
 
-/// The prior information `Λ = (Σ + ε)⁻¹`; ε = (10⁻⁷ rad)² and (10⁻⁷ units)² keeps an exact
-/// (zero) prior invertible: such a pose is held to 10⁻⁷.
+/// ε = (10⁻⁷ rad)² and (10⁻⁷ units)² keeps an exact (zero) prior invertible: such a pose is
+/// held to 10⁻⁷.
+const EXACT_VARIANCE: f64 = 1e-14;
+
+fn symmetric(c: &[[f64; 6]; 6]) -> Matrix6<f64> {
+    Matrix6::from_fn(|i, j| 0.5 * (c[i][j] + c[j][i]))
+}
+
+/// The prior information `Λ = (Σ + ε)⁻¹` of one frame's independent error.
 pub fn prior_information(prior: &PosePrior) -> Matrix6<f64> {
-    let mut s = Matrix6::from_fn(|i, j| 0.5 * (prior.covariance[i][j] + prior.covariance[j][i]));
+    let mut s = symmetric(&prior.covariance);
     for i in 0..6 {
-        s[(i, i)] += 1e-14;
+        s[(i, i)] += EXACT_VARIANCE;
     }
     s.try_inverse()
         .unwrap_or_else(|| Matrix6::identity() * 1e14)
+}
+
+/// The prior information of all the poses' errors `x = (x_0, …, x_{F−1})`: the energy is
+/// `xᵀ Λ x`. Without a drift Λ is block-diagonal (each frame's `prior_information`). With one
+/// ([`PosePrior::drift`]) the errors are a per-frame part plus a random walk shared by the
+/// later frames, `K_fg = δ_fg (C_f + ε) + D_min(f,g)`, and `Λ = K⁻¹` is dense.
+pub struct PriorInfo {
+    /// `Λ_ff`, per frame.
+    diag: Vec<Matrix6<f64>>,
+    /// The whole `Λ` (6F × 6F) when the priors state a drift.
+    dense: Option<DMatrix<f64>>,
+}
+
+impl PriorInfo {
+    /// The information of `priors`; `None` when a drift's covariance cannot be inverted.
+    pub fn new(priors: &[PosePrior]) -> Option<Self> {
+        if !priors.iter().any(PosePrior::has_drift) {
+            return Some(Self {
+                diag: priors.iter().map(prior_information).collect(),
+                dense: None,
+            });
+        }
+        let nf = priors.len();
+        let mut k = DMatrix::<f64>::zeros(6 * nf, 6 * nf);
+        for f in 0..nf {
+            for g in f..nf {
+                // Cov(x_f, x_g) for f ≤ g: the walk as far as the earlier frame.
+                let mut b = symmetric(&priors[f].drift);
+                if f == g {
+                    b += symmetric(&priors[f].covariance);
+                    for i in 0..6 {
+                        b[(i, i)] += EXACT_VARIANCE;
+                    }
+                }
+                k.view_mut((6 * f, 6 * g), (6, 6)).copy_from(&b);
+                k.view_mut((6 * g, 6 * f), (6, 6)).copy_from(&b.transpose());
+            }
+        }
+        let lambda = k.cholesky()?.inverse();
+        Some(Self {
+            diag: (0..nf)
+                .map(|f| lambda.fixed_view::<6, 6>(6 * f, 6 * f).into_owned())
+                .collect(),
+            dense: Some(lambda),
+        })
+    }
+
+    /// `Λ_ff`.
+    fn block(&self, f: usize) -> Matrix6<f64> {
+        self.diag[f]
+    }
+
+    /// `Λ x` per frame.
+    fn times(&self, x: &[Vector6<f64>]) -> Vec<Vector6<f64>> {
+        match &self.dense {
+            None => self.diag.iter().zip(x).map(|(l, x)| l * x).collect(),
+            Some(l) => {
+                let v =
+                    DVector::from_iterator(6 * x.len(), x.iter().flat_map(|x| x.iter().copied()));
+                let y = l * v;
+                (0..x.len())
+                    .map(|f| y.fixed_rows::<6>(6 * f).into_owned())
+                    .collect()
+            }
+        }
+    }
+
+    /// `xᵀ Λ x`.
+    fn energy(&self, x: &[Vector6<f64>]) -> f64 {
+        match &self.dense {
+            None => self
+                .diag
+                .iter()
+                .zip(x)
+                .map(|(l, x)| (x.transpose() * l * x)[(0, 0)])
+                .sum(),
+            Some(_) => self.times(x).iter().zip(x).map(|(y, x)| y.dot(x)).sum(),
+        }
+    }
+
+    /// Adds the off-diagonal blocks `Λ_fg`, f ≠ g, to `s` (nothing without a drift).
+    fn add_coupling(&self, s: &mut DMatrix<f64>) {
+        if let Some(l) = &self.dense {
+            let nf = self.diag.len();
+            for f in 0..nf {
+                for g in 0..nf {
+                    if f != g {
+                        let mut v = s.view_mut((6 * f, 6 * g), (6, 6));
+                        v += l.view((6 * f, 6 * g), (6, 6));
+                    }
+                }
+            }
+        }
+    }
 }
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -139,7 +240,8 @@ fn sighting(
 /// sight and a shift of the center that cancel it in the image (the near-ambiguity of a small,
 /// distant object) count as what they are: almost no pixels.
 pub fn pixel_sigma(cam: &Camera, prior: &PosePrior, depth: f64) -> f64 {
-    let cov = Matrix6::from_fn(|i, j| 0.5 * (prior.covariance[i][j] + prior.covariance[j][i]));
+    let m = prior.marginal();
+    let cov = Matrix6::from_fn(|i, j| 0.5 * (m[i][j] + m[j][i]));
     let k = &cam.intrinsics;
     let rot = cam.w_from_cam.rotation;
     let center = cam.w_from_cam.translation.vector;
@@ -188,7 +290,7 @@ impl State {
 fn cost(
     state: &State,
     given: &[Camera],
-    info: &[Matrix6<f64>],
+    info: &PriorInfo,
     tracks: &[StaticTrack],
     p: &AdjustParams,
 ) -> (f64, usize, f64, usize) {
@@ -219,10 +321,10 @@ fn cost(
     let mut total = per.iter().fold((0.0, 0, 0.0, 0), |a, b| {
         (a.0 + b.0, a.1 + b.1, a.2 + b.2, a.3 + b.3)
     });
-    for (f, l) in info.iter().enumerate() {
-        let x = state.correction(given, f);
-        total.0 += (x.transpose() * l * x)[(0, 0)];
-    }
+    let x: Vec<Vector6<f64>> = (0..given.len())
+        .map(|f| state.correction(given, f))
+        .collect();
+    total.0 += info.energy(&x);
     total
 }
 
@@ -248,7 +350,7 @@ pub fn adjust(
     p: &AdjustParams,
 ) -> Option<Adjusted> {
     let nf = given.len();
-    let info: Vec<Matrix6<f64>> = priors.iter().map(prior_information).collect();
+    let info = PriorInfo::new(priors)?;
     let mut state = State {
         rot: start.iter().map(|c| c.w_from_cam.rotation).collect(),
         center: start
@@ -263,10 +365,9 @@ pub fn adjust(
     let inv_var = 1.0 / (p.noise_px * p.noise_px);
     for _ in 0..p.max_iterations {
         // Normal equations at the current state (IRLS weights from the current residuals).
-        let mut u: Vec<Matrix6<f64>> = info.clone();
-        let mut grad_c: Vec<Vector6<f64>> = (0..nf)
-            .map(|f| info[f] * state.correction(given, f))
-            .collect();
+        let mut u: Vec<Matrix6<f64>> = (0..nf).map(|f| info.block(f)).collect();
+        let x: Vec<Vector6<f64>> = (0..nf).map(|f| state.correction(given, f)).collect();
+        let mut grad_c: Vec<Vector6<f64>> = info.times(&x);
         let blocks: Vec<PointBlocks> = tracks
             .par_iter()
             .enumerate()
@@ -316,6 +417,7 @@ pub fn adjust(
                 s.view_mut((6 * f, 6 * f), (6, 6)).copy_from(&uf);
                 rhs.rows_mut(6 * f, 6).copy_from(&(-grad_c[f]));
             }
+            info.add_coupling(&mut s);
             let mut g = DMatrix::<f64>::zeros(n, 3 * blocks.len());
             let mut vinv = Vec::with_capacity(blocks.len());
             for (i, b) in blocks.iter().enumerate() {
@@ -405,7 +507,7 @@ pub fn adjust(
                     *v = 0.5 * (covariance[f][(i, j)] + covariance[f][(j, i)]);
                 }
             }
-            c.pose_prior = Some(PosePrior { covariance: cov });
+            c.pose_prior = Some(PosePrior::independent(cov));
             c
         })
         .collect();
@@ -444,7 +546,7 @@ struct Posterior {
 fn posterior(
     state: &State,
     given: &[Camera],
-    info: &[Matrix6<f64>],
+    info: &PriorInfo,
     tracks: &[StaticTrack],
     p: &AdjustParams,
 ) -> Option<Posterior> {
@@ -452,8 +554,8 @@ fn posterior(
     let n = 6 * nf;
     let inv_var = 1.0 / (p.noise_px * p.noise_px);
     let mut s = DMatrix::<f64>::zeros(n, n);
-    for (f, l) in info.iter().enumerate() {
-        s.view_mut((6 * f, 6 * f), (6, 6)).copy_from(l);
+    for f in 0..nf {
+        s.view_mut((6 * f, 6 * f), (6, 6)).copy_from(&info.block(f));
     }
     let mut g = DMatrix::<f64>::zeros(n, 3 * tracks.len());
     for (i, t) in tracks.iter().enumerate() {
@@ -488,6 +590,7 @@ fn posterior(
             u.try_inverse().unwrap_or_else(Matrix6::zeros)
         })
         .collect();
+    info.add_coupling(&mut s);
     s -= &g * g.transpose();
     let ch = s.cholesky()?;
     let draws = (0..p.draws)

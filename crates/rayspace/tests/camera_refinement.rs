@@ -220,3 +220,54 @@ fn posterior_draws_have_the_refined_poses_covariance() {
     .unwrap();
     assert_ne!(other.refinement.unwrap().posterior_draws, r.posterior_draws);
 }
+
+#[test]
+fn a_stated_drift_is_used_as_one_and_beats_its_per_frame_marginal() {
+    // A drift reaching 0.2° at the last frame; the sim states it as a drift (a walk shared by
+    // the later frames). The same cameras with the drift folded into each frame's own
+    // variance (what stage version 6 saw) lose the walk's correlation.
+    let out = scene(0.0, 0.0, 0.2);
+    let truth = out.truth.w_from_cam.as_ref().unwrap();
+    let cams = out.observations.cameras.as_ref().unwrap();
+    assert!(
+        cams.iter()
+            .skip(1)
+            .all(|c| c.pose_prior.unwrap().has_drift())
+    );
+    let mut folded = out.observations.clone();
+    for c in folded.cameras.as_mut().unwrap() {
+        let p = c.pose_prior.unwrap();
+        c.pose_prior = Some(asfm_types::PosePrior::independent(p.marginal()));
+    }
+    let refine = |obs: &asfm_types::Observations| {
+        let rays = run(
+            &Input {
+                observations: obs,
+                noise_px: Some(0.5),
+            },
+            &Params::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        let r = rays.refinement.expect("drifting poses are refined");
+        let refined: Vec<Iso3> = r.cameras.iter().map(|c| c.w_from_cam).collect();
+        (errors(&refined, truth).0, pixel_error(&refined, &out))
+    };
+    let given: Vec<Iso3> = cams.iter().map(|c| c.w_from_cam).collect();
+    let (given_att, _) = errors(&given, truth);
+    let given_px = pixel_error(&given, &out);
+    let (walk_att, walk_px) = refine(&out.observations);
+    let (fold_att, fold_px) = refine(&folded);
+    eprintln!(
+        "attitude given {given_att:.4}°, drift prior {walk_att:.4}°, folded {fold_att:.4}°; \
+         pixels given {given_px:.3}, drift prior {walk_px:.3}, folded {fold_px:.3}"
+    );
+    assert!(
+        walk_px < 0.25 * given_px,
+        "{walk_px} px vs {given_px} px given"
+    );
+    assert!(
+        walk_att < fold_att,
+        "the drift prior leaves {walk_att:.4}°, its marginal alone {fold_att:.4}°"
+    );
+}

@@ -163,8 +163,9 @@ pub fn cameras(params: &Params) -> Result<Vec<Camera>, Error> {
 const POSE_STREAM: u64 = u64::MAX - 1;
 
 /// The cameras of the observations: the true ones with the pose errors of `params`
-/// (per-frame noise plus a random walk), each with its prior (the per-frame variance of the
-/// errors drawn: σ_noise² + σ_drift² · f / (F − 1) per axis; all zero = exact). The errors
+/// (per-frame noise plus a random walk), each with its prior: the per-frame variance
+/// σ_noise² and the walk's variance so far, σ_drift² · f / (F − 1), per axis (all zero =
+/// exact). The errors
 /// come from their own ChaCha8 stream, so the tracks are the same with and without them.
 pub fn cameras_with_pose_errors(params: &Params, true_cams: &[Camera]) -> Vec<Camera> {
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
@@ -201,12 +202,12 @@ pub fn cameras_with_pose_errors(params: &Params, true_cams: &[Camera]) -> Vec<Ca
                 }
             }
             let err: Vec<V3> = (0..2).map(|k| white[k] * noise[k] + walk[k]).collect();
-            let var: Vec<f64> = (0..2)
-                .map(|k| noise[k].powi(2) + drift[k].powi(2) * f as f64 / steps)
-                .collect();
+            // The prior states both parts: the per-frame variance and the walk's so far.
             let mut covariance = [[0.0; 6]; 6];
-            for (i, row) in covariance.iter_mut().enumerate() {
-                row[i] = var[i / 3];
+            let mut walked = [[0.0; 6]; 6];
+            for i in 0..6 {
+                covariance[i][i] = noise[i / 3].powi(2);
+                walked[i][i] = drift[i / 3].powi(2) * f as f64 / steps;
             }
             // The prior's convention: R_true = exp([e]×) R_given, C_true = C_given + e_C.
             let rotation =
@@ -214,7 +215,10 @@ pub fn cameras_with_pose_errors(params: &Params, true_cams: &[Camera]) -> Vec<Ca
             let center = cam.w_from_cam.translation.vector - err[1];
             Camera {
                 w_from_cam: asfm_types::geom::Iso3::from_parts(center.into(), rotation),
-                pose_prior: Some(asfm_types::PosePrior { covariance }),
+                pose_prior: Some(asfm_types::PosePrior {
+                    covariance,
+                    drift: walked,
+                }),
                 ..cam.clone()
             }
         })

@@ -77,8 +77,13 @@ pub struct ModelJoint {
     /// Standard deviation of the joint location across the axis, units (LM ⊕ pose spread).
     pub location_std: Option<f64>,
     /// The share of the camera poses' uncertainty, when the cameras state one that is not
-    /// exact; its `range` is the range's standard deviation.
+    /// exact.
     pub pose_spread: Option<PoseSpread>,
+    /// Standard deviation of `range`, radians or units: the LM normal equations' (the
+    /// difference of the angles at the two frames that set the range) and, when
+    /// `pose_spread` is there, its `range`, added in quadrature. Added in artifact format
+    /// version 5.
+    pub range_std: Option<f64>,
 }
 
 /// The articulated model: parts, tree, joints and per-frame poses.

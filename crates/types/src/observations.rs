@@ -54,10 +54,19 @@ impl Intrinsics {
 /// in w) with `R_true = exp([δθ]×) R_given` for `R = w_from_cam.rotation`; the position error
 /// is `C_true − C_given` (units, in w). The order of rows and columns is (δθx, δθy, δθz, δCx,
 /// δCy, δCz). An all-zero covariance says the pose is exact.
+///
+/// The error has two parts: one independent from frame to frame (`covariance`) and a drift,
+/// a random walk started at the first frame that every later frame shares up to its own
+/// time (`drift`: the covariance the walk has reached at this frame, non-decreasing over
+/// the frames). Two frames' errors `f < g` then have the cross-covariance `drift_f`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PosePrior {
-    /// The covariance, row-major; symmetric and positive semi-definite.
+    /// The per-frame (independent) covariance, row-major; symmetric and positive
+    /// semi-definite.
     pub covariance: [[f64; 6]; 6],
+    /// The drift's covariance at this frame, row-major; symmetric and positive
+    /// semi-definite; zero without a drift. Added in artifact format version 5.
+    pub drift: [[f64; 6]; 6],
 }
 
 impl PosePrior {
@@ -76,7 +85,28 @@ impl PosePrior {
         for (i, row) in covariance.iter_mut().enumerate() {
             row[i] = if i < 3 { a } else { c };
         }
-        Self { covariance }
+        Self {
+            covariance,
+            drift: [[0.0; 6]; 6],
+        }
+    }
+
+    /// A prior of per-frame covariance `covariance` and no drift.
+    pub fn independent(covariance: [[f64; 6]; 6]) -> Self {
+        Self {
+            covariance,
+            drift: [[0.0; 6]; 6],
+        }
+    }
+
+    /// Whether the prior states a drift (a non-zero `drift`).
+    pub fn has_drift(&self) -> bool {
+        self.drift.iter().flatten().any(|v| *v != 0.0)
+    }
+
+    /// The marginal covariance of this frame's error: `covariance + drift`.
+    pub fn marginal(&self) -> [[f64; 6]; 6] {
+        std::array::from_fn(|i| std::array::from_fn(|j| self.covariance[i][j] + self.drift[i][j]))
     }
 
     /// The documented default when a camera states no prior
@@ -85,25 +115,53 @@ impl PosePrior {
         Self::isotropic(Self::DEFAULT_ATTITUDE_DEG, Self::DEFAULT_POSITION_UNITS)
     }
 
-    /// Whether the pose is stated exact (the covariance is zero).
+    /// Whether the pose is stated exact (both covariances are zero).
     pub fn is_exact(&self) -> bool {
-        self.covariance.iter().flatten().all(|v| *v == 0.0)
+        self.covariance.iter().flatten().all(|v| *v == 0.0) && !self.has_drift()
     }
 
-    /// The RMS attitude standard deviation per axis, radians (`√(tr Σ_θθ / 3)`).
+    /// The RMS attitude standard deviation per axis of the marginal error, radians
+    /// (`√(tr Σ_θθ / 3)`, Σ = covariance + drift).
     pub fn attitude_sigma_rad(&self) -> f64 {
-        ((0..3).map(|i| self.covariance[i][i]).sum::<f64>() / 3.0).sqrt()
+        let m = self.marginal();
+        ((0..3).map(|i| m[i][i]).sum::<f64>() / 3.0).sqrt()
     }
 
-    /// The RMS position standard deviation per axis, units (`√(tr Σ_CC / 3)`).
+    /// The RMS position standard deviation per axis of the marginal error, units
+    /// (`√(tr Σ_CC / 3)`).
     pub fn position_sigma(&self) -> f64 {
-        ((3..6).map(|i| self.covariance[i][i]).sum::<f64>() / 3.0).sqrt()
+        let m = self.marginal();
+        ((3..6).map(|i| m[i][i]).sum::<f64>() / 3.0).sqrt()
     }
 
-    /// `None` when the covariance is finite, symmetric (to 10⁻⁹ relative) and positive
+    /// The RMS per-axis standard deviations of the per-frame part alone: (attitude radians,
+    /// position units).
+    pub fn independent_sigmas(&self) -> (f64, f64) {
+        let c = &self.covariance;
+        (
+            ((0..3).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
+            ((3..6).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
+        )
+    }
+
+    /// The RMS per-axis standard deviations of the drift at this frame: (attitude radians,
+    /// position units).
+    pub fn drift_sigmas(&self) -> (f64, f64) {
+        let c = &self.drift;
+        (
+            ((0..3).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
+            ((3..6).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
+        )
+    }
+
+    /// `None` when both covariances are finite, symmetric (to 10⁻⁹ relative) and positive
     /// semi-definite (every eigenvalue ≥ −10⁻¹² of the largest); otherwise what is wrong.
     pub fn problem(&self) -> Option<String> {
-        let c = &self.covariance;
+        Self::matrix_problem(&self.covariance)
+            .or_else(|| Self::matrix_problem(&self.drift).map(|p| format!("(drift) {p}")))
+    }
+
+    fn matrix_problem(c: &[[f64; 6]; 6]) -> Option<String> {
         if !c.iter().flatten().all(|v| v.is_finite()) {
             return Some("holds a non-finite number".into());
         }

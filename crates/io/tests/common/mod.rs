@@ -58,6 +58,7 @@ pub fn model() -> ArticulatedModel {
                 axis_std_rad: None,
                 location_std: None,
                 pose_spread: None,
+                range_std: None,
             }
         };
     ArticulatedModel {
