@@ -46,7 +46,11 @@
 //!   `σ²` = reprojection SSR / degrees of freedom), propagated to the axis direction and the
 //!   joint location in w in every observed frame, the across-axis variances averaged over
 //!   those frames; reported as the RMS (square root of the trace of the 2 × 2 across-axis
-//!   covariance), in radians and units;
+//!   covariance), in radians and units; the range's from the two frames that set it;
+//! - the camera poses' share (stage version 5): `pose_samples` re-fits with the cameras
+//!   moved by rayspace's joint posterior draws ([`Input::pose_draws`]; without them each frame
+//!   drawn alone from its prior), the RMS deviation measured in w as evaluate measures errors,
+//!   added in quadrature;
 //! - components without a rigid body, with too few points or too few common frames with their
 //!   parent are left out; their children hang from the left-out component's parent.
 //!

@@ -74,7 +74,7 @@ use std::collections::BTreeMap;
 /// Bump when the output changes for the same input.
 /// v5: parts more than three joints deep are swept at fewer steps per joint
 /// (`workspace::steps_at_depth`).
-pub const STAGE_VERSION: u32 = 5;
+pub const STAGE_VERSION: u32 = 6;
 
 /// Every metric key evaluate writes (besides `timing_s.<stage>`), in table order.
 pub const KEYS: &[&str] = &[

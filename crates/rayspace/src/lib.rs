@@ -29,7 +29,10 @@
 //!   the cameras first; the classification below and every later stage use them
 //!   ([`asfm_types::RaySpace::refinement`], with each pose's posterior covariance). A step of
 //!   rayspace rather than a stage of its own because it needs the stationarity decision, and
-//!   the decision needs the refined cameras;
+//!   the decision needs the refined cameras. Since stage version 7 a drift the priors state
+//!   ([`asfm_types::PosePrior::drift`]) makes the prior one dense `xᵀ Λ x` over all frames
+//!   ([`refine::PriorInfo`]), and `refine_draws` joint draws from the posterior (`x = L⁻ᵀ n`,
+//!   `S = L Lᵀ` the reduced system) travel in the artifact for articulate's pose samples;
 //! - the stationarity test ([`StationaryTest`]): the seed's rule (epipolar score below γs)
 //!   **and**, by default, a χ² test of the static triangulation's reprojection residuals at the
 //!   expected noise σ ([`Params::noise_px`], [`Params::reprojection_z`]). At the default
