@@ -1071,7 +1071,8 @@ fn stage_chain(
     .map_err(stage_err)
 }
 
-/// articulate alone: `articulate(observations, merged, chain, **params)`.
+/// articulate alone: `articulate(observations, merged, chain, **params)`. The pose samples
+/// draw every frame alone from its camera's prior (no rayspace posterior draws here).
 #[pyfunction]
 #[pyo3(signature = (observations, merged, chain, **kwargs))]
 fn stage_articulate(
@@ -1094,6 +1095,7 @@ fn stage_articulate(
                 observations: &obs,
                 merged: &m,
                 chain: &c,
+                pose_draws: &[],
             },
             &p,
             &progress,
