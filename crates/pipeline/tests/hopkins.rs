@@ -101,3 +101,75 @@ fn hopkins_two_cranes_known_failure_does_not_get_worse() {
     assert_eq!(found, motions);
     assert!(m <= 0.10, "two_cranes: {:.2} %", 100.0 * m);
 }
+
+/// The evidence behind `k = auto` on each shared sequence (run with `--ignored --nocapture`).
+#[test]
+#[ignore]
+fn hopkins_auto_evidence() {
+    let Some(dir) = data_dir() else {
+        return;
+    };
+    for name in [
+        "1R2RC",
+        "1R2TCR",
+        "2T3RCR_g12",
+        "cars1",
+        "cars2B",
+        "kanatani1",
+        "arm",
+        "two_cranes",
+    ] {
+        let mat = dir.join(name).join(format!("{name}_truth.mat"));
+        let m = asfm_io::import_mat(&mat).unwrap();
+        let params = asfm_segment::Params {
+            k: asfm_segment::SegmentCount::AUTO,
+            count: asfm_segment::CountMethod::Residual,
+            ..asfm_segment::Params::default()
+        };
+        let ev = asfm_segment::affine_count_evidence(&m.observations, &params).unwrap();
+        let s2 = ev.noise.sigma_px.powi(2);
+        let steps: Vec<String> = ev
+            .steps
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let improved = |c: f64| {
+                    ev.steps.get(i + 1).map_or(0, |n| {
+                        s.residuals
+                            .iter()
+                            .zip(&n.residuals)
+                            .filter(|(a, b)| **a > c * **b)
+                            .count()
+                    })
+                };
+                let imp = format!("next x4 {} x10 {} x30 {}", improved(4.0), improved(10.0), improved(30.0));
+                let mut r: Vec<f64> = s.residuals.iter().map(|r| r / (ev.rows - 4) as f64).collect();
+                r.sort_by(f64::total_cmp);
+                let q = |f: f64| r[((r.len() - 1) as f64 * f) as usize].sqrt();
+                format!(
+                    "\n   {}:{} {imp} sep {:.2} rss/σ² {:.0} rms q50 {:.3} q90 {:.3} q99 {:.3} max {:.3}",
+                    s.k,
+                    s.segments,
+                    s.separation,
+                    s.rss / s2,
+                    q(0.5),
+                    q(0.9),
+                    q(0.99),
+                    q(1.0)
+                )
+            })
+            .collect();
+        println!(
+            "{name}: {} motions, rows {} tracks {} noise {:.3} rank {} k_cap {} spectral {} gaic {} | rss/σ² {}",
+            m.truth.unwrap().parts.len(),
+            ev.rows,
+            ev.tracks,
+            ev.noise.sigma_px,
+            ev.noise.rank,
+            ev.k_cap,
+            ev.spectral,
+            ev.chosen,
+            steps.join("")
+        );
+    }
+}

@@ -37,7 +37,7 @@
 //! least squares (the unobserved entries imputed from the current fit).
 
 use crate::spectral::{dense_symmetric_eigen, kmeans_labels, smallest_eigen};
-use crate::{Error, Params, SegmentCount, graph::Graph};
+use crate::{CountMethod, Error, Params, SegmentCount, graph::Graph};
 use asfm_types::stats::{chi2_median_ratio, chi2_quantile};
 use asfm_types::{Observations, Segmentation};
 use faer::Mat;
@@ -78,31 +78,93 @@ pub(crate) struct RsimChoice {
     pub(crate) score: f64,
 }
 
+/// The eigenvalues (descending, clamped at 0) and eigenvectors (column `rows − 1 − j` for the
+/// j-th largest) of `W Wᵀ` of a complete `rows × n` matrix.
+fn gram_eigen(t: &Tracks) -> Result<(Vec<f64>, Mat<f64>), Error> {
+    let g = gram(&t.values, t.rows, t.n);
+    let (vals, vecs) = dense_symmetric_eigen(g.as_ref())?;
+    let desc = vals.iter().rev().map(|v| v.max(0.0)).collect();
+    Ok((desc, vecs))
+}
+
 /// The leading right singular vectors of a complete `rows × n` matrix (n × m, column j for
 /// the j-th largest singular value), `m ≤ max_rank`, dropping numerically null directions.
-fn right_singular_vectors(t: &Tracks, max_rank: usize) -> Result<Mat<f64>, Error> {
+fn right_singular_vectors(t: &Tracks, eigen: &(Vec<f64>, Mat<f64>), max_rank: usize) -> Mat<f64> {
     let rows = t.rows;
     // W Wᵀ is rows × rows (2F × 2F, small); V = Wᵀ U Σ⁻¹.
-    let g = gram(&t.values, rows, t.n);
-    let (vals, vecs) = dense_symmetric_eigen(g.as_ref())?;
-    let top = vals.last().copied().unwrap_or(0.0).max(0.0);
+    let (desc, vecs) = eigen;
+    let top = desc.first().copied().unwrap_or(0.0);
     let tol = top * 1e-13 * rows.max(t.n) as f64;
-    let m = vals
+    let m = desc
         .iter()
-        .rev()
         .take(max_rank.min(t.n))
         .take_while(|&&v| v > tol && v > 0.0)
         .count();
     let mut v = Mat::<f64>::zeros(t.n, m);
     for j in 0..m {
         let col = rows - 1 - j;
-        let s = vals[col].sqrt();
+        let s = desc[j].sqrt();
         for p in 0..t.n {
             let c = t.col(p);
             v[(p, j)] = (0..rows).map(|a| vecs[(a, col)] * c[a]).sum::<f64>() / s;
         }
     }
-    Ok(v)
+    v
+}
+
+/// The upper 1 % quantile of the Tracy–Widom law of order 1 (Johnstone 2001, table 1): the
+/// largest eigenvalue of a white Wishart matrix exceeds `μ + 2.02 s` with probability 1 %.
+const TRACY_WIDOM_1PCT: f64 = 2.02;
+
+/// The noise of a complete matrix and the rank it supports at that noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseRank {
+    /// σ per image coordinate, pixels: `√(Σ_{i>r} λ_i / ((rows − r)(n − r)))`, the residual of
+    /// the best rank-`r` approximation per degree of freedom.
+    pub sigma_px: f64,
+    /// The number of eigenvalues of `W Wᵀ` above the largest one that noise of that σ gives at
+    /// the 1 % level (Johnstone's centring and scale of the Tracy–Widom law on the
+    /// `(rows − r) × (n − r)` complement).
+    pub rank: usize,
+}
+
+/// The rank a complete `rows × n` matrix supports and its noise, from the eigenvalues of `W Wᵀ`
+/// (descending). A fixed point from `r = 0`: σ² from the residual beyond `r`, then `r` = the
+/// count of eigenvalues above the 1 % Tracy–Widom edge of noise of that σ on the complement,
+/// until `r` stops growing (σ² only falls as `r` grows, so it ends).
+fn noise_and_rank(desc: &[f64], rows: usize, n: usize) -> NoiseRank {
+    let m = rows.min(n).min(desc.len());
+    if m == 0 {
+        return NoiseRank {
+            sigma_px: 0.0,
+            rank: 0,
+        };
+    }
+    let tail = |r: usize| -> f64 {
+        let s: f64 = desc[r..m].iter().sum();
+        s / ((rows - r) * (n - r)).max(1) as f64
+    };
+    let edge = |r: usize, s2: f64| -> f64 {
+        let a = ((n - r) as f64 - 1.0).max(1.0).sqrt();
+        let b = ((rows - r) as f64).max(1.0).sqrt();
+        s2 * ((a + b).powi(2) + TRACY_WIDOM_1PCT * (a + b) * (1.0 / a + 1.0 / b).cbrt())
+    };
+    let mut r = 0;
+    while r + 1 < m {
+        let s2 = tail(r);
+        let above = desc[..m - 1]
+            .iter()
+            .take_while(|&&l| l > edge(r, s2))
+            .count();
+        if above <= r {
+            break;
+        }
+        r = above;
+    }
+    NoiseRank {
+        sigma_px: tail(r).sqrt(),
+        rank: r,
+    }
 }
 
 /// The RSIM affinity graph of the first `r` columns of `v` (rows normalized, `|cos|^4`), dense
@@ -179,49 +241,22 @@ fn ncut(graph: &Graph, labels: &[usize], k: usize) -> f64 {
         .sum()
 }
 
-/// Step 1: RSIM labels of the columns of a complete matrix, the rank (and with `auto` the
-/// count) chosen by the lowest `Ncut / (λ_{k+1} − λ_k)`.
-pub(crate) fn rsim_labels(
-    t: &Tracks,
-    k: SegmentCount,
+/// RSIM labels for every `k ∈ [k_lo, k_hi]` (`k_lo ≥ 2`) over the given ranks of `v`: for each
+/// `k` the lowest `Ncut / (λ_{k+1} − λ_k)` among the ranks `r ∈ [k + 1, 4k]` (or the only rank
+/// there is). Indexed by `k`; `None` where no rank gave a connected graph.
+fn rsim_per_k(
+    v: &Mat<f64>,
+    k_lo: usize,
+    k_hi: usize,
+    ranks: &[usize],
     params: &Params,
-) -> Result<RsimChoice, Error> {
-    let n = t.n;
-    let (k_lo, k_hi) = match k {
-        SegmentCount::Fixed(k) => (k.min(n), k.min(n)),
-        SegmentCount::Auto(_) => (2.min(n), params.k_max.clamp(2, n.max(2)).min(n)),
-    };
-    if n == 0 {
-        return Ok(RsimChoice {
-            labels: Vec::new(),
-            rank: 0,
-            k: 0,
-            score: 0.0,
-        });
-    }
-    if k_hi <= 1 || n <= 2 {
-        return Ok(RsimChoice {
-            labels: vec![0; n],
-            rank: 0,
-            k: 1,
-            score: 0.0,
-        });
-    }
-    let v = right_singular_vectors(t, 4 * k_hi)?;
+) -> Result<Vec<Option<RsimChoice>>, Error> {
+    let n = v.nrows();
     let max_rank = v.ncols();
-    if max_rank == 0 {
-        return Err(Error::InvalidInput {
-            what: "the trajectory matrix is zero".into(),
-        });
-    }
     let keep = params.neighbours.max(10 * k_hi).min(n - 1);
-    let mut best: Option<RsimChoice> = None;
-    let mut ranks: Vec<usize> = (k_lo + 1..=(4 * k_hi).min(max_rank)).collect();
-    if ranks.is_empty() {
-        ranks.push(max_rank);
-    }
-    for r in ranks {
-        let graph = rsim_graph(&v, r, keep, AFFINE_DENSE_MAX_POINTS);
+    let mut best: Vec<Option<RsimChoice>> = vec![None; k_hi + 1];
+    for &r in ranks {
+        let graph = rsim_graph(v, r, keep, AFFINE_DENSE_MAX_POINTS);
         if (0..n).any(|i| graph.degree(i) <= 0.0) {
             continue;
         }
@@ -241,8 +276,8 @@ pub(crate) fn rsim_labels(
             )?;
             let gap = (lambdas[kk] - lambdas[kk - 1]).max(1e-12);
             let score = ncut(&graph, &labels, kk) / gap;
-            if best.as_ref().is_none_or(|b| score < b.score) {
-                best = Some(RsimChoice {
+            if best[kk].as_ref().is_none_or(|b| score < b.score) {
+                best[kk] = Some(RsimChoice {
                     labels,
                     rank: r,
                     k: kk,
@@ -251,8 +286,350 @@ pub(crate) fn rsim_labels(
             }
         }
     }
-    best.ok_or_else(|| Error::Numerical {
-        what: format!("no rank gave a connected RSIM affinity graph on {n} tracks"),
+    Ok(best)
+}
+
+/// Step 1 with the count given: RSIM labels of the columns of a complete matrix, the rank
+/// chosen by the lowest `Ncut / (λ_{k+1} − λ_k)` over `r ∈ [k + 1, 4k]`.
+pub(crate) fn rsim_labels(t: &Tracks, k: usize, params: &Params) -> Result<RsimChoice, Error> {
+    let n = t.n;
+    let k = k.min(n);
+    if n == 0 {
+        return Ok(RsimChoice {
+            labels: Vec::new(),
+            rank: 0,
+            k: 0,
+            score: 0.0,
+        });
+    }
+    if k <= 1 || n <= 2 {
+        return Ok(RsimChoice {
+            labels: vec![0; n],
+            rank: 0,
+            k: 1,
+            score: 0.0,
+        });
+    }
+    let eigen = gram_eigen(t)?;
+    let v = right_singular_vectors(t, &eigen, 4 * k);
+    let max_rank = v.ncols();
+    if max_rank == 0 {
+        return Err(Error::InvalidInput {
+            what: "the trajectory matrix is zero".into(),
+        });
+    }
+    let mut ranks: Vec<usize> = (k + 1..=(4 * k).min(max_rank)).collect();
+    if ranks.is_empty() {
+        ranks.push(max_rank);
+    }
+    rsim_per_k(&v, k, k, &ranks, params)?
+        .pop()
+        .flatten()
+        .ok_or_else(|| Error::Numerical {
+            what: format!("no rank gave a connected RSIM affinity graph on {n} tracks"),
+        })
+}
+
+/// One candidate count of [`auto_count`]: the RSIM labels for `k`, refined by k-subspaces, and
+/// the residuals of the refined subspaces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CountStep {
+    /// The candidate count.
+    pub k: usize,
+    /// The RSIM rank for this `k` (0 for `k = 1`).
+    pub rank: usize,
+    /// The segments left after the refinement with more than 4 members (a subspace each).
+    pub segments: usize,
+    /// `Σ_p` of each point's squared residual to its segment's 4-dimensional subspace, px².
+    pub rss: f64,
+    /// The weakest separation between two of its segments: over the pairs, the median over
+    /// the smaller segment's tracks of (residual to the pair's joint subspace)² / (residual to
+    /// its own)²; infinite with fewer than two segments.
+    pub separation: f64,
+    /// Each track's squared residual to its segment's subspace, px².
+    pub residuals: Vec<f64>,
+    /// The RSIM labels `0..k` before the refinement, one per track.
+    pub rsim_labels: Vec<usize>,
+    /// The refined labels `0..k`, one per track.
+    pub labels: Vec<usize>,
+}
+
+/// What [`auto_count`] measured and chose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CountEvidence {
+    /// Rows (`2F`) and columns (tracks) of the complete matrix the count is chosen on.
+    pub rows: usize,
+    /// Tracks of the complete matrix.
+    pub tracks: usize,
+    /// The noise and the rank the matrix supports at it.
+    pub noise: NoiseRank,
+    /// The count the spectral score `Ncut / (λ_{k+1} − λ_k)` chooses among `2..=k_cap` (1 when
+    /// there is no candidate).
+    pub spectral: usize,
+    /// The largest count considered: `min(k_max, rank − 1, tracks / 5)`, at least 1.
+    pub k_cap: usize,
+    /// The candidates evaluated, `k = 1, 2, …` in order.
+    pub steps: Vec<CountStep>,
+    /// The chosen count (`steps[chosen − 1]`).
+    pub chosen: usize,
+}
+
+impl CountEvidence {
+    /// One line for the segmentation's method text: the noise, the rank, the cap and each
+    /// candidate's description length relative to `k = 1`.
+    pub fn summary(&self) -> String {
+        let base = self.steps.first().map_or(0.0, |s| self.gaic(s));
+        let steps: Vec<String> = self
+            .steps
+            .iter()
+            .map(|s| format!("{}:{:.0}", s.k, self.gaic(s) - base))
+            .collect();
+        format!(
+            " auto: noise={:.3}px rank={} k_cap={} spectral={} gaic=[{}] chosen={}",
+            self.noise.sigma_px,
+            self.noise.rank,
+            self.k_cap,
+            self.spectral,
+            steps.join(" "),
+            self.chosen
+        )
+    }
+
+    /// The parameters of one segment's subspace: a 4-dimensional subspace of `R^{2F}` has
+    /// `4 (2F − 4)` (its point on the Grassmannian).
+    pub fn subspace_parameters(&self) -> f64 {
+        (BODY_DIM * self.rows.saturating_sub(BODY_DIM)) as f64
+    }
+
+    /// The description length of a step in units of `σ²`, up to a constant:
+    /// `RSS / σ² + m ln(2F · P)` with `m` the parameters of its subspaces (BIC, the
+    /// two-part MDL code; the per-point coefficients are the same for every `k`).
+    pub fn bic(&self, step: &CountStep) -> f64 {
+        self.penalized(step, ((self.rows * self.tracks).max(2) as f64).ln())
+    }
+
+    /// The geometric AIC of a step (Kanatani 1998; for subspace separation, Kanatani 2001):
+    /// `RSS / σ² + 2 m`, `m` the parameters of its subspaces. The criterion of
+    /// [`crate::CountMethod::Residual`].
+    pub fn gaic(&self, step: &CountStep) -> f64 {
+        self.penalized(step, 2.0)
+    }
+
+    /// `RSS / σ² + m · per_parameter`.
+    fn penalized(&self, step: &CountStep, per_parameter: f64) -> f64 {
+        let s2 = (self.noise.sigma_px * self.noise.sigma_px).max(f64::MIN_POSITIVE);
+        let m = step.segments.max(1) as f64 * self.subspace_parameters();
+        step.rss / s2 + m * per_parameter
+    }
+}
+
+/// Step 1 with `k = auto`: the count by model selection on the refined subspaces' residuals.
+/// The noise σ and the rank `r̂` the matrix supports are measured once ([`noise_and_rank`]);
+/// `k` runs over `1..=min(k_max, r̂ − 1)`, each with its RSIM labels (ranks `k + 1..=min(4k,
+/// r̂)`) refined by k-subspaces, and the first `k` whose successor does not lower the
+/// geometric AIC ([`CountEvidence::gaic`]) is kept. With `all` every candidate is
+/// evaluated (the study in `examples/auto_count.rs`); the choice is the same.
+pub(crate) fn auto_count(t: &Tracks, params: &Params, all: bool) -> Result<CountEvidence, Error> {
+    let n = t.n;
+    let eigen = gram_eigen(t)?;
+    let noise = noise_and_rank(&eigen.0, t.rows, n);
+    let k_cap = params
+        .k_max
+        .min(noise.rank.saturating_sub(1))
+        .min(n / (BODY_DIM + 1))
+        .max(1);
+    let mut evidence = CountEvidence {
+        rows: t.rows,
+        tracks: n,
+        noise,
+        spectral: 1,
+        k_cap,
+        steps: Vec::new(),
+        chosen: 1,
+    };
+    let one = count_step(t, vec![0; n], 1, 0, params)?;
+    evidence.steps.push(one);
+    if k_cap < 2 || n <= 2 {
+        return Ok(evidence);
+    }
+    let v = right_singular_vectors(t, &eigen, noise.rank.min(4 * k_cap).max(3));
+    let ranks: Vec<usize> = (3..=v.ncols()).collect();
+    let rsim = rsim_per_k(&v, 2, k_cap, &ranks, params)?;
+    let spectral = rsim
+        .iter()
+        .flatten()
+        .min_by(|a, b| a.score.total_cmp(&b.score).then(a.k.cmp(&b.k)))
+        .cloned();
+    evidence.spectral = spectral.as_ref().map_or(1, |c| c.k);
+    if params.count == CountMethod::Spectral && !all {
+        if let Some(choice) = spectral {
+            let k = choice.k;
+            let step = count_step(t, choice.labels, k, choice.rank, params)?;
+            evidence.steps.push(step);
+            evidence.chosen = k;
+        }
+        return Ok(evidence);
+    }
+    let mut best = evidence.gaic(&evidence.steps[0]);
+    let mut prev = evidence.steps[0].clone();
+    let mut stopped = false;
+    for (k, choice) in rsim.into_iter().enumerate().skip(2) {
+        // The k-subspaces optimum for this k from several starts: RSIM's labels for k, and
+        // every segment of the k − 1 model split in two by RSIM; the lowest RSS is kept.
+        let mut starts: Vec<(Vec<usize>, usize)> = Vec::new();
+        if let Some(choice) = choice {
+            starts.push((choice.labels, choice.rank));
+        }
+        starts.extend(split_starts(t, &prev, k, params)?);
+        let mut step: Option<CountStep> = None;
+        for (labels, rank) in starts {
+            let candidate = count_step(t, labels, k, rank, params)?;
+            if step.as_ref().is_none_or(|s| candidate.rss < s.rss) {
+                step = Some(candidate);
+            }
+        }
+        let Some(step) = step else { break };
+        let score = evidence.gaic(&step);
+        if !stopped && score < best {
+            best = score;
+            evidence.chosen = k;
+            prev = step.clone();
+        } else {
+            stopped = true;
+        }
+        evidence.steps.push(step);
+        if stopped && !all {
+            break;
+        }
+    }
+    if params.count == CountMethod::Spectral {
+        // `all` with the spectral count: every candidate evaluated, the spectral one chosen.
+        evidence.chosen = evidence.spectral;
+    }
+    Ok(evidence)
+}
+
+/// Starts for `k` segments from the `k − 1` model `prev`: each of its segments with at least
+/// `2 (4 + 1)` members split in two by RSIM on its own tracks (the second half gets the
+/// label `k − 1`).
+fn split_starts(
+    t: &Tracks,
+    prev: &CountStep,
+    k: usize,
+    params: &Params,
+) -> Result<Vec<(Vec<usize>, usize)>, Error> {
+    let mut out = Vec::new();
+    for c in 0..k - 1 {
+        let members: Vec<usize> = (0..t.n).filter(|&p| prev.labels[p] == c).collect();
+        if members.len() < 2 * (BODY_DIM + 1) {
+            continue;
+        }
+        let sub = subset(t, &members);
+        let halves = rsim_labels(&sub, 2, params)?;
+        if halves.k < 2 {
+            continue;
+        }
+        let mut labels = prev.labels.clone();
+        for (&p, &h) in members.iter().zip(&halves.labels) {
+            if h == 1 {
+                labels[p] = k - 1;
+            }
+        }
+        out.push((labels, halves.rank));
+    }
+    Ok(out)
+}
+
+/// The columns `members` of `t`.
+fn subset(t: &Tracks, members: &[usize]) -> Tracks {
+    let mut values = Vec::with_capacity(members.len() * t.rows);
+    let mut seen = Vec::with_capacity(members.len() * t.rows);
+    for &p in members {
+        values.extend_from_slice(t.col(p));
+        seen.extend_from_slice(t.mask(p));
+    }
+    Tracks {
+        rows: t.rows,
+        n: members.len(),
+        values,
+        seen,
+    }
+}
+
+/// Refine `labels` (`0..k`) by k-subspaces and measure the refined subspaces' residuals.
+fn count_step(
+    t: &Tracks,
+    labels: Vec<usize>,
+    k: usize,
+    rank: usize,
+    params: &Params,
+) -> Result<CountStep, Error> {
+    let start: Vec<Option<usize>> = labels.iter().copied().map(Some).collect();
+    let refined = refine(t, &start, k, params)?;
+    let rsim_labels = labels;
+    let labels: Vec<usize> = refined.labels.iter().map(|l| l.unwrap_or(0)).collect();
+    let members: Vec<Vec<usize>> = (0..k)
+        .map(|c| (0..t.n).filter(|&p| labels[p] == c).collect())
+        .collect();
+    let bases: Vec<Option<Vec<f64>>> = members
+        .par_iter()
+        .map(|m| {
+            if m.len() <= BODY_DIM {
+                return Ok(None);
+            }
+            fit_subspace(t, m, BODY_DIM).map(Some)
+        })
+        .collect::<Result<_, Error>>()?;
+    let segments = bases.iter().filter(|b| b.is_some()).count();
+    // Each point against its own subspace, or the best one where its own has too few members.
+    let r2: Vec<f64> = (0..t.n)
+        .into_par_iter()
+        .map(|p| {
+            let res = |b: &Vec<f64>| residual(b, t.rows, BODY_DIM, t.col(p), t.mask(p)).0;
+            match &bases[labels[p]] {
+                Some(b) => res(b),
+                None => bases
+                    .iter()
+                    .flatten()
+                    .map(res)
+                    .fold(f64::INFINITY, f64::min),
+            }
+        })
+        .collect();
+    let rss = r2.iter().sum();
+    let mut separation = f64::INFINITY;
+    for a in 0..k {
+        for b in a + 1..k {
+            if bases[a].is_none() || bases[b].is_none() {
+                continue;
+            }
+            let union: Vec<usize> = members[a].iter().chain(&members[b]).copied().collect();
+            let joint = fit_subspace(t, &union, BODY_DIM)?;
+            let small = if members[a].len() <= members[b].len() {
+                a
+            } else {
+                b
+            };
+            let mut ratios: Vec<f64> = members[small]
+                .iter()
+                .map(|&p| {
+                    let j = residual(&joint, t.rows, BODY_DIM, t.col(p), t.mask(p)).0;
+                    j / r2[p].max(f64::MIN_POSITIVE)
+                })
+                .collect();
+            ratios.sort_by(f64::total_cmp);
+            separation = separation.min(ratios[ratios.len() / 2]);
+        }
+    }
+    Ok(CountStep {
+        k,
+        rank,
+        segments,
+        rss,
+        separation,
+        residuals: r2,
+        rsim_labels,
+        labels,
     })
 }
 
@@ -595,7 +972,29 @@ pub(crate) fn segment(obs: &Observations, params: &Params) -> Result<Segmentatio
     });
     let core_points: Vec<usize> = core.iter().map(|&i| active[i]).collect();
     let core_tracks = gather(obs, &core_points, a, b);
-    let choice = rsim_labels(&core_tracks, params.k, params)?;
+    let (choice, count_note) = match params.k {
+        SegmentCount::Fixed(k) => (rsim_labels(&core_tracks, k, params)?, String::new()),
+        SegmentCount::Auto(_) => {
+            let ev = auto_count(&core_tracks, params, false)?;
+            let note = ev.summary();
+            let step = ev
+                .steps
+                .iter()
+                .find(|s| s.k == ev.chosen)
+                .unwrap_or(&ev.steps[0]);
+            let labels = match params.refine {
+                crate::Refine::Motions => step.labels.clone(),
+                crate::Refine::Off => step.rsim_labels.clone(),
+            };
+            let choice = RsimChoice {
+                labels,
+                rank: step.rank,
+                k: step.k,
+                score: f64::NAN,
+            };
+            (choice, note)
+        }
+    };
     let all = gather(obs, &active, 0, frames);
     let mut start: Vec<Option<usize>> = vec![None; active.len()];
     for (&i, &l) in core.iter().zip(&choice.labels) {
@@ -641,10 +1040,33 @@ pub(crate) fn segment(obs: &Observations, params: &Params) -> Result<Segmentatio
         segments: next,
         main_body: None,
         method: format!(
-            "rsim r={} k={} core={} tracks x frames {a}..{b}{refine_note}",
+            "rsim r={} k={} core={} tracks x frames {a}..{b}{refine_note}{count_note}",
             choice.rank,
             choice.k,
             core_points.len()
         ),
     })
+}
+
+/// The count evidence of [`auto_count`] on the core window of `obs` with every candidate
+/// evaluated (no early stop), for studies of the criterion.
+pub(crate) fn count_evidence(obs: &Observations, params: &Params) -> Result<CountEvidence, Error> {
+    let frames = obs.frames();
+    let active: Vec<usize> = (0..obs.points())
+        .filter(|&p| obs.tracks.track_len(p) >= params.min_common_frames)
+        .collect();
+    if active.len() < 2 || frames < 2 {
+        return Err(Error::InvalidInput {
+            what: format!(
+                "{} tracks with ≥ {} sightings over {frames} frames: no count to choose",
+                active.len(),
+                params.min_common_frames
+            ),
+        });
+    }
+    let (a, b, core) = core_window(frames, active.len(), params.min_common_frames, |f, i| {
+        obs.tracks.is_visible(f, active[i])
+    });
+    let core_points: Vec<usize> = core.iter().map(|&i| active[i]).collect();
+    auto_count(&gather(obs, &core_points, a, b), params, true)
 }

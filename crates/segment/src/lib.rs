@@ -108,7 +108,10 @@ pub mod params;
 mod refine;
 mod spectral;
 
-pub use params::{AffinityKind, AutoWord, MainBody, Method, Params, Refine, SegmentCount};
+pub use affine::{CountEvidence, CountStep, NoiseRank};
+pub use params::{
+    AffinityKind, AutoWord, CountMethod, MainBody, Method, Params, Refine, SegmentCount,
+};
 
 use asfm_types::{Observations, Progress, RaySpace, RayStatus, Segmentation};
 use rayon::prelude::*;
@@ -158,6 +161,19 @@ pub enum Error {
         /// Which step, on what size.
         what: String,
     },
+}
+
+/// The evidence behind `k = auto` for tracks without cameras: the noise and rank of the
+/// complete core window, and for every candidate count `1..=k_cap` the refined subspaces'
+/// residuals and description length (no early stop; [`run`] stops at the first count whose
+/// successor does not lower it, with the same choice). For studies of the criterion
+/// (`examples/auto_count.rs`).
+pub fn affine_count_evidence(
+    observations: &Observations,
+    params: &Params,
+) -> Result<CountEvidence, Error> {
+    params.validate()?;
+    affine::count_evidence(observations, params)
 }
 
 /// Runs the segment stage: [`affinity_graph`] (main body and affinity graph), then

@@ -34,6 +34,22 @@ impl SegmentCount {
     pub const AUTO: SegmentCount = SegmentCount::Auto(AutoWord::Auto);
 }
 
+/// How `k = auto` chooses the number of motions of tracks without cameras
+/// ([`AffinityKind::Rsim`]; see `docs/method/segment.md`, section 6, "Auto count").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CountMethod {
+    /// The RSIM spectral score `Ncut / (λ_{k+1} − λ_k)`, minimized over the counts and ranks
+    /// the matrix supports at its measured noise (ranks ≤ the rank above the noise, counts
+    /// below it).
+    Spectral,
+    /// Model selection on the refined subspaces' residuals: the geometric AIC
+    /// `RSS / σ² + 2 · 4 (2F − 4) · segments` (Kanatani) at the noise σ measured from the
+    /// singular values, `k` increased while it falls. Right when the tracks are affine at
+    /// white noise; it over-counts on real video, whose residuals are not.
+    Residual,
+}
+
 /// Which pairwise affinity builds the graph.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -111,6 +127,8 @@ pub struct Params {
     /// Upper bound of k per connected component for `k = auto` (eigengap search). Default
     /// 30, range ≥ 1.
     pub k_max: usize,
+    /// How `k = auto` counts the motions of tracks without cameras. Default `spectral`.
+    pub count: CountMethod,
     /// The pairwise affinity. Default `auto` (rigidity with a rayspace, LSA without).
     pub affinity: AffinityKind,
     /// How the embedding is split. Default `kmeans`.
@@ -195,6 +213,7 @@ impl Default for Params {
         Self {
             k: SegmentCount::Fixed(22),
             k_max: 30,
+            count: CountMethod::Spectral,
             affinity: AffinityKind::Auto,
             method: Method::Kmeans,
             main_body: MainBody::Checked,

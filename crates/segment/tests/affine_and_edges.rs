@@ -1,7 +1,9 @@
 //! RSIM (the default without cameras) and LSA on affine scenes of independently moving rigid
 //! bodies, with and without gaps, and degenerate inputs.
+#[path = "common/affine_family.rs"]
+mod affine_family;
 mod common;
-use asfm_segment::{AffinityKind, Error, Input, Params, SegmentCount, run};
+use asfm_segment::{AffinityKind, CountMethod, Error, Input, Params, SegmentCount, run};
 use asfm_types::geom::{P3, Rot3, V3};
 use asfm_types::{NoProgress, Observations, TrajectoryMatrix};
 use rand::{RngExt, SeedableRng};
@@ -193,21 +195,112 @@ fn rsim_is_the_default_without_cameras_and_separates_independent_bodies() {
 }
 
 #[test]
-fn rsim_finds_the_number_of_independent_bodies_with_auto() {
-    // Measured: right on 2 of these 4 scenes (seeds 22 and 24 find 2 of their 3 bodies: the
-    // score prefers merging two bodies; docs/method/segment.md, section 6); where the count is
-    // right the labels are too.
+fn the_spectral_count_is_the_default_and_merges_bodies() {
+    // The default `k = auto` count is the spectral score's (docs/method/segment.md, section
+    // 6, "Auto count"): measured right on 2 of these 4 scenes (seeds 22 and 24 find 2 of
+    // their 3 bodies); where the count is right the labels are too.
+    assert_eq!(Params::default().count, CountMethod::Spectral);
     let mut right = 0;
     for (bodies, seed) in [(2, 21u64), (3, 22), (2, 23), (3, 24)] {
         let (obs, truth) = affine_scene(bodies, 80, 30, 0.5, seed);
         let seg = segment_affine(&obs, SegmentCount::AUTO);
         println!("seed {seed}: {} of {bodies} ({})", seg.segments, seg.method);
+        assert!(seg.method.contains("spectral="), "{}", seg.method);
         if seg.segments == bodies {
             right += 1;
             assert!(misclassification(&seg.labels, &truth, bodies) <= 0.01);
         }
     }
     assert!(right >= 2, "auto found the count on {right} of 4 scenes");
+}
+
+/// The segmentation with `k = auto` and the residual count.
+fn segment_residual_count(obs: &Observations) -> asfm_types::Segmentation {
+    let params = Params {
+        k: SegmentCount::AUTO,
+        count: CountMethod::Residual,
+        ..Params::default()
+    };
+    run(
+        &Input {
+            observations: obs,
+            rayspace: None,
+        },
+        &params,
+        &NoProgress,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_residual_count_finds_two_and_three_bodies_of_every_kind() {
+    // Scenes of the synthetic family (tests/common/affine_family.rs) with 2 and 3 bodies:
+    // independent, hinged (neighbouring subspaces share two directions), degenerate (a planar
+    // and a translating body) and mixed, σ 0.5 and 2 px. The geometric AIC at the measured
+    // noise must find the count on every one, and the labels with it (≤ 2 % misclassified).
+    // Also the old fixture's four scenes, on which the spectral count finds 2 of 4.
+    let mut scenes = Vec::new();
+    for (i, kind) in affine_family::KINDS.iter().enumerate() {
+        for bodies in [2, 3] {
+            for sigma in [0.5, 2.0] {
+                let seed = 100 + 10 * i as u64 + bodies as u64 + (4.0 * sigma) as u64;
+                let s = affine_family::family_scene_of(kind, bodies, sigma, 30, seed);
+                scenes.push((format!("{kind} {bodies} bodies σ {sigma}"), s.obs, s.truth));
+            }
+        }
+    }
+    for (bodies, seed) in [(2, 21u64), (3, 22), (2, 23), (3, 24)] {
+        let (obs, truth) = affine_scene(bodies, 80, 30, 0.5, seed);
+        scenes.push((format!("fixture seed {seed}"), obs, truth));
+    }
+    for (name, obs, truth) in &scenes {
+        let bodies = truth.iter().max().unwrap() + 1;
+        let seg = segment_residual_count(obs);
+        let m = affine_family::misclassification(&seg.labels, truth);
+        println!(
+            "{name}: {} of {bodies}, {:.2} % ({})",
+            seg.segments,
+            100.0 * m,
+            seg.method
+        );
+        assert_eq!(seg.segments, bodies, "{name}: {}", seg.method);
+        assert!(m <= 0.02, "{name}: {:.2} % ({})", 100.0 * m, seg.method);
+    }
+}
+
+#[test]
+fn the_measured_noise_and_rank_are_the_scenes() {
+    // σ from the singular values within 10 % of the true noise; the rank at most 4 a body and
+    // at least one more than the bodies (each adds a direction of its own).
+    for (kind, bodies, sigma, seed) in [
+        ("independent", 3, 0.5, 7u64),
+        ("articulated", 3, 2.0, 8),
+        ("degenerate", 4, 1.0, 9),
+    ] {
+        let s = affine_family::family_scene_of(kind, bodies, sigma, 30, seed);
+        let params = Params {
+            k: SegmentCount::AUTO,
+            count: CountMethod::Residual,
+            ..Params::default()
+        };
+        let ev = asfm_segment::affine_count_evidence(&s.obs, &params).unwrap();
+        println!(
+            "{kind}: σ {} px measured {:.3}, rank {}",
+            sigma, ev.noise.sigma_px, ev.noise.rank
+        );
+        assert!(
+            (ev.noise.sigma_px / sigma - 1.0).abs() < 0.1,
+            "{kind}: {:?}",
+            ev.noise
+        );
+        assert!(
+            ev.noise.rank > bodies && ev.noise.rank <= 4 * bodies,
+            "{kind}: {:?}",
+            ev.noise
+        );
+        assert!(ev.k_cap < ev.noise.rank, "{kind}: k_cap {}", ev.k_cap);
+        assert_eq!(ev.steps[0].k, 1);
+    }
 }
 
 #[test]
