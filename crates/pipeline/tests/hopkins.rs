@@ -102,6 +102,39 @@ fn hopkins_two_cranes_known_failure_does_not_get_worse() {
     assert!(m <= 0.10, "two_cranes: {:.2} %", 100.0 * m);
 }
 
+/// `k = auto` (the default spectral count) on the five sequences it segments in well under a
+/// second each (the three-motion checkerboards and cars2B take seconds and are measured in
+/// docs/method/segment.md, section 6): measured right on the four with two motions
+/// (0.00-0.65 % misclassified), each held to 1 %; two_cranes gets 2 of its 3 motions
+/// (36.2 %), pinned so that it cannot get worse unseen.
+#[test]
+fn hopkins_auto_count_on_the_fast_sequences() {
+    let Some(dir) = data_dir() else {
+        eprintln!("skipped: no Hopkins data beside the repository (../shared/data/hopkins)");
+        return;
+    };
+    for name in ["2T3RCR_g12", "cars1", "kanatani1", "arm"] {
+        let (m, found, motions) = score(&dir, name, None);
+        println!(
+            "{name}: auto {found} of {motions} motions, {:.2} %",
+            100.0 * m
+        );
+        assert_eq!(found, motions, "{name}");
+        assert!(m <= 0.01, "{name}: {:.2} % > 1 %", 100.0 * m);
+    }
+    let (m, found, motions) = score(&dir, "two_cranes", None);
+    println!(
+        "two_cranes: auto {found} of {motions} motions, {:.2} %",
+        100.0 * m
+    );
+    assert!(found >= 2, "two_cranes: {found} motions");
+    assert!(
+        found == motions || m <= 0.37,
+        "two_cranes: {:.2} %",
+        100.0 * m
+    );
+}
+
 /// The evidence behind `k = auto` on each shared sequence (run with `--ignored --nocapture`).
 #[test]
 #[ignore]

@@ -18,8 +18,17 @@
 //! `r ∈ [k + 1, 4k]` is tried and the one with the lowest `Ncut_r / (λ_{k+1,r} − λ_{k,r})`
 //! kept: a good rank gives a small normalized cut of its own clustering and a large eigengap
 //! after the k-th eigenvalue of the normalized Laplacian (RSIM's criterion combines the same
-//! two quantities). With `k = auto` the same
-//! score is minimized over `k ∈ [2, k_max]` too.
+//! two quantities).
+//!
+//! **The count** (`k = auto`, [`auto_count`]): the noise σ and the rank `r̂` the matrix
+//! supports are measured from the singular values ([`NoiseRank`]; σ² the residual of the
+//! rank-`r̂` approximation per degree of freedom, `r̂` the eigenvalues above the 1 %
+//! Tracy–Widom edge of that noise); `k ≤ min(k_max, r̂ − 1)` and RSIM's ranks `≤ r̂`. With
+//! [`CountMethod::Spectral`] (the default) the same spectral score is minimized over the counts
+//! too; with [`CountMethod::Residual`] `k` grows while the geometric AIC of the refined
+//! k-subspaces' residuals at σ falls (RSIM's labels and every split of the `k − 1` model as
+//! starts). The second is right on synthetic affine scenes and over-counts on real video,
+//! whose residuals are not white (`docs/method/segment.md`, section 6, "Auto count").
 //!
 //! **Refinement** (step 2, [`refine`]): k-subspaces. Each segment's subspace is fitted (its
 //! leading 4 left singular vectors) and every labeled point goes to the segment that explains

@@ -24,7 +24,10 @@
 //!    recursive 2-way normalized cuts ([`Method::RecursiveNcut`]), the alternative the seed
 //!    also tried.
 //! 4. *Over-segmentation*: `k` defaults to 22 (the seed's NMC value; the pipeline sets 10 for
-//!    a fly-by); `k = "auto"` picks the eigengap.
+//!    a fly-by); `k = "auto"` picks the eigengap. For tracks without cameras (RSIM) `auto`
+//!    caps the count by the rank the tracks support at their measured noise and chooses it
+//!    by the spectral score or, with [`CountMethod::Residual`], by the geometric AIC of the
+//!    refined subspaces' residuals ([`affine_count_evidence`] shows the evidence).
 //! 5. *Refinement by k-motions* (ours, [`Refine::Motions`], with cameras and a rayspace): a
 //!    rigid motion per segment and frame is fitted (Procrustes on the rayspace estimates, then
 //!    triangulation, a joint smooth correction and resection on the reprojection error), every
@@ -123,8 +126,11 @@ use spectral::Split;
 /// refinement of the labels, [`Refine::Motions`]; 5: block Lanczos on a Chebyshev filter
 /// replaces single-vector Lanczos: the eigenvectors agree to the 1e-8 residual tolerance, not
 /// bit for bit, and the labels were unchanged on every scene `asfm-peers --fingerprint` checks;
-/// 6: tracks without cameras are segmented by RSIM and k-subspaces refinement, not LSA).
-pub const STAGE_VERSION: u32 = 7;
+/// 6: tracks without cameras are segmented by RSIM and k-subspaces refinement, not LSA;
+/// 7: the main-body level from the measured noise; 8: `k = auto` without cameras caps the
+/// counts and RSIM ranks by the rank the tracks support at their measured noise, and
+/// [`CountMethod`] chooses between the spectral score and the residuals' geometric AIC).
+pub const STAGE_VERSION: u32 = 8;
 
 /// The artifacts the segment stage reads.
 #[derive(Debug, Clone, Copy)]

@@ -26,6 +26,8 @@ pub enum SegmentCount {
     /// Per connected component, the largest eigengap of the normalized Laplacian among the
     /// first [`Params::k_max`] eigenvalues (for recursive cuts: split while the best cut's
     /// normalized-cut value is below [`Params::ncut_max`]).
+    /// Without cameras ([`AffinityKind::Rsim`]): by [`Params::count`], among the counts up to
+    /// `min(k_max, r̂ − 1)`, `r̂` the rank the tracks support at their measured noise.
     Auto(AutoWord),
 }
 
@@ -124,8 +126,8 @@ pub struct Params {
     /// Default 22, seed 001's over-segmentation for the NMC; the pipeline sets 10 for a
     /// fly-by (the stage cannot know the route).
     pub k: SegmentCount,
-    /// Upper bound of k per connected component for `k = auto` (eigengap search). Default
-    /// 30, range ≥ 1.
+    /// Upper bound of k per connected component for `k = auto` (eigengap search; without
+    /// cameras also capped by the rank the tracks support). Default 30, range ≥ 1.
     pub k_max: usize,
     /// How `k = auto` counts the motions of tracks without cameras. Default `spectral`.
     pub count: CountMethod,
