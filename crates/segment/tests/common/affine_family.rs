@@ -87,7 +87,7 @@ impl Free {
 
 /// The scene of a seed: the kind, count, noise, frames and sizes all drawn from it.
 pub fn family_scene(seed: u64) -> FamilyScene {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_a11c_0u64);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5_eeda_11c0_u64);
     let bodies = rng.random_range(2..=5usize);
     let sigma = rng.random_range(0.5..2.0);
     let frames = rng.random_range(20..=40usize);
