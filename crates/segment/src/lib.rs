@@ -24,7 +24,10 @@
 //!    recursive 2-way normalized cuts ([`Method::RecursiveNcut`]), the alternative the seed
 //!    also tried.
 //! 4. *Over-segmentation*: `k` defaults to 22 (the seed's NMC value; the pipeline sets 10 for
-//!    a fly-by); `k = "auto"` picks the eigengap.
+//!    a fly-by); `k = "auto"` picks the eigengap. For tracks without cameras (RSIM) `auto`
+//!    caps the count by the rank the tracks support at their measured noise and chooses it
+//!    by the spectral score or, with [`CountMethod::Residual`], by the geometric AIC of the
+//!    refined subspaces' residuals ([`affine_count_evidence`] shows the evidence).
 //! 5. *Refinement by k-motions* (ours, [`Refine::Motions`], with cameras and a rayspace): a
 //!    rigid motion per segment and frame is fitted (Procrustes on the rayspace estimates, then
 //!    triangulation, a joint smooth correction and resection on the reprojection error), every
@@ -108,7 +111,10 @@ pub mod params;
 mod refine;
 mod spectral;
 
-pub use params::{AffinityKind, AutoWord, MainBody, Method, Params, Refine, SegmentCount};
+pub use affine::{CountEvidence, CountStep, NoiseRank};
+pub use params::{
+    AffinityKind, AutoWord, CountMethod, MainBody, Method, Params, Refine, SegmentCount,
+};
 
 use asfm_types::{Observations, Progress, RaySpace, RayStatus, Segmentation};
 use rayon::prelude::*;
@@ -120,8 +126,11 @@ use spectral::Split;
 /// refinement of the labels, [`Refine::Motions`]; 5: block Lanczos on a Chebyshev filter
 /// replaces single-vector Lanczos: the eigenvectors agree to the 1e-8 residual tolerance, not
 /// bit for bit, and the labels were unchanged on every scene `asfm-peers --fingerprint` checks;
-/// 6: tracks without cameras are segmented by RSIM and k-subspaces refinement, not LSA).
-pub const STAGE_VERSION: u32 = 7;
+/// 6: tracks without cameras are segmented by RSIM and k-subspaces refinement, not LSA;
+/// 7: the main-body level from the measured noise; 8: `k = auto` without cameras caps the
+/// counts and RSIM ranks by the rank the tracks support at their measured noise, and
+/// [`CountMethod`] chooses between the spectral score and the residuals' geometric AIC).
+pub const STAGE_VERSION: u32 = 8;
 
 /// The artifacts the segment stage reads.
 #[derive(Debug, Clone, Copy)]
@@ -158,6 +167,19 @@ pub enum Error {
         /// Which step, on what size.
         what: String,
     },
+}
+
+/// The evidence behind `k = auto` for tracks without cameras: the noise and rank of the
+/// complete core window, and for every candidate count `1..=k_cap` the refined subspaces'
+/// residuals and description length (no early stop; [`run`] stops at the first count whose
+/// successor does not lower it, with the same choice). For studies of the criterion
+/// (`examples/auto_count.rs`).
+pub fn affine_count_evidence(
+    observations: &Observations,
+    params: &Params,
+) -> Result<CountEvidence, Error> {
+    params.validate()?;
+    affine::count_evidence(observations, params)
 }
 
 /// Runs the segment stage: [`affinity_graph`] (main body and affinity graph), then

@@ -26,12 +26,30 @@ pub enum SegmentCount {
     /// Per connected component, the largest eigengap of the normalized Laplacian among the
     /// first [`Params::k_max`] eigenvalues (for recursive cuts: split while the best cut's
     /// normalized-cut value is below [`Params::ncut_max`]).
+    /// Without cameras ([`AffinityKind::Rsim`]): by [`Params::count`], among the counts up to
+    /// `min(k_max, r̂ − 1)`, `r̂` the rank the tracks support at their measured noise.
     Auto(AutoWord),
 }
 
 impl SegmentCount {
     /// `auto`.
     pub const AUTO: SegmentCount = SegmentCount::Auto(AutoWord::Auto);
+}
+
+/// How `k = auto` chooses the number of motions of tracks without cameras
+/// ([`AffinityKind::Rsim`]; see `docs/method/segment.md`, section 6, "Auto count").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CountMethod {
+    /// The RSIM spectral score `Ncut / (λ_{k+1} − λ_k)`, minimized over the counts and ranks
+    /// the matrix supports at its measured noise (ranks ≤ the rank above the noise, counts
+    /// below it).
+    Spectral,
+    /// Model selection on the refined subspaces' residuals: the geometric AIC
+    /// `RSS / σ² + 2 · 4 (2F − 4) · segments` (Kanatani) at the noise σ measured from the
+    /// singular values, `k` increased while it falls. Right when the tracks are affine at
+    /// white noise; it over-counts on real video, whose residuals are not.
+    Residual,
 }
 
 /// Which pairwise affinity builds the graph.
@@ -108,9 +126,11 @@ pub struct Params {
     /// Default 22, seed 001's over-segmentation for the NMC; the pipeline sets 10 for a
     /// fly-by (the stage cannot know the route).
     pub k: SegmentCount,
-    /// Upper bound of k per connected component for `k = auto` (eigengap search). Default
-    /// 30, range ≥ 1.
+    /// Upper bound of k per connected component for `k = auto` (eigengap search; without
+    /// cameras also capped by the rank the tracks support). Default 30, range ≥ 1.
     pub k_max: usize,
+    /// How `k = auto` counts the motions of tracks without cameras. Default `spectral`.
+    pub count: CountMethod,
     /// The pairwise affinity. Default `auto` (rigidity with a rayspace, LSA without).
     pub affinity: AffinityKind,
     /// How the embedding is split. Default `kmeans`.
@@ -195,6 +215,7 @@ impl Default for Params {
         Self {
             k: SegmentCount::Fixed(22),
             k_max: 30,
+            count: CountMethod::Spectral,
             affinity: AffinityKind::Auto,
             method: Method::Kmeans,
             main_body: MainBody::Checked,
