@@ -565,26 +565,39 @@ pub fn read_pose_covariances(
                 format!("the covariance of frame {frame} {problem}"),
             ));
         }
-        match out.get(&frame) {
-            Some((_, first)) if *first == prior => {}
-            Some((first, _)) => {
-                return Err(bad(
-                    path,
-                    line,
-                    "frame",
-                    format!(
-                        "frame {frame} has two different covariances (the first in record {}); \
-                         give one per frame",
-                        first.record
-                    ),
-                ));
-            }
-            None => {
-                out.insert(frame, (line, prior));
-            }
-        }
+        insert_once(&mut out, path, frame, line, prior, "covariances", "one")?;
     }
     Ok(out)
+}
+
+/// Adds `value` for `frame` at `at`, once: `Ok(true)` when an earlier record gave the same
+/// value (a repeat, ignored), an error naming both records when it gave another.
+fn insert_once<T: PartialEq>(
+    out: &mut BTreeMap<u64, (Place, T)>,
+    path: &Path,
+    frame: u64,
+    at: Place,
+    value: T,
+    what: &str,
+    give: &str,
+) -> Result<bool, ImportError> {
+    match out.get(&frame) {
+        Some((_, first)) if *first == value => Ok(true),
+        Some((first, _)) => Err(bad(
+            path,
+            at,
+            "frame",
+            format!(
+                "frame {frame} has two different {what} (the first in record {}); give {give} \
+                 per frame",
+                first.record
+            ),
+        )),
+        None => {
+            out.insert(frame, (at, value));
+            Ok(false)
+        }
+    }
 }
 
 /// The cameras by frame, and the number of rows repeating an earlier row's camera exactly.
@@ -707,24 +720,9 @@ fn read_cameras(path: &Path) -> Result<(BTreeMap<u64, Camera>, usize), ImportErr
             intrinsics,
             sun_in_w,
         };
-        match out.get(&frame) {
-            Some((_, first)) if *first == camera => repeated += 1,
-            Some((first_line, _)) => {
-                return Err(bad(
-                    path,
-                    line,
-                    "frame",
-                    format!(
-                        "frame {frame} has two different cameras (the first in record {}); \
-                         give one pose per frame",
-                        first_line.record
-                    ),
-                ));
-            }
-            None => {
-                out.insert(frame, (line, camera));
-            }
-        }
+        repeated += usize::from(insert_once(
+            &mut out, path, frame, line, camera, "cameras", "one pose",
+        )?);
     }
     Ok((
         out.into_iter().map(|(f, (_, c))| (f, c)).collect(),

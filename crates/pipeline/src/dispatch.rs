@@ -31,15 +31,19 @@ fn stage_observations(store: &mut Store) -> Result<Observations, Error> {
     store.load_opt::<RaySpace>("rayspace")?;
     let obs = need!(store, Observations, "observations");
     let mut out = need!(store, TrackScreen, "screen").apply(obs);
-    if let Some(r) = store
-        .peek::<RaySpace>("rayspace")
-        .and_then(|r| r.refinement.as_ref())
-        && out.has_cameras()
-        && r.cameras.len() == out.frames()
-    {
+    if let Some(r) = used_refinement(store, &out) {
         out.cameras = Some(r.cameras.clone());
     }
     Ok(out)
+}
+
+/// Rayspace's camera refinement when the stages after it use it for `obs` (observations with
+/// cameras, one refined camera per frame).
+fn used_refinement<'a>(store: &'a Store, obs: &Observations) -> Option<&'a CameraRefinement> {
+    store
+        .peek::<RaySpace>("rayspace")
+        .and_then(|r| r.refinement.as_ref())
+        .filter(|r| obs.has_cameras() && r.cameras.len() == obs.frames())
 }
 
 /// Runs `stage` and writes its outputs; returns (artifact name, payload digest) per output.
@@ -158,11 +162,8 @@ pub(crate) fn produce(
             store.load::<KinematicChain>("chain")?;
             store.load_opt::<RaySpace>("rayspace")?;
             let observations = &stage_observations(store)?;
-            // The refined cameras' joint posterior draws, when stage_observations used them.
-            let pose_draws = store
-                .peek::<RaySpace>("rayspace")
-                .and_then(|r| r.refinement.as_ref())
-                .filter(|r| observations.cameras.as_deref() == Some(r.cameras.as_slice()))
+            // The refined cameras' joint posterior draws, with the cameras they belong to.
+            let pose_draws = used_refinement(store, observations)
                 .map_or(&[][..], |r| r.posterior_draws.as_slice());
             let input = asfm_articulate::Input {
                 observations,

@@ -142,16 +142,7 @@ fn hopkins_auto_evidence() {
     let Some(dir) = data_dir() else {
         return;
     };
-    for name in [
-        "1R2RC",
-        "1R2TCR",
-        "2T3RCR_g12",
-        "cars1",
-        "cars2B",
-        "kanatani1",
-        "arm",
-        "two_cranes",
-    ] {
+    for name in SOLVED.iter().copied().chain(["two_cranes"]) {
         let mat = dir.join(name).join(format!("{name}_truth.mat"));
         let m = asfm_io::import_mat(&mat).unwrap();
         let params = asfm_segment::Params {

@@ -1378,6 +1378,12 @@ fn refine_cameras(
         }
         _ => None,
     };
+    // The priors' information, dense over the frames when they state a drift: once for
+    // every round.
+    let Some(info) = refine::PriorInfo::new(&priors) else {
+        progress.finish();
+        return None;
+    };
     let mut cams = given.to_vec();
     let mut last = None;
     for round in 0..params.refine_rounds {
@@ -1434,7 +1440,7 @@ fn refine_cameras(
         if tracks.is_empty() {
             break;
         }
-        let Some(adj) = refine::adjust(given, &cams, &priors, &tracks, &adjust) else {
+        let Some(adj) = refine::adjust(given, &cams, &info, &tracks, &adjust) else {
             break;
         };
         cams.clone_from(&adj.cameras);

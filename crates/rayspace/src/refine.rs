@@ -341,16 +341,16 @@ struct PointBlocks {
 }
 
 /// One robust bundle adjustment of poses and static points, the poses starting at `start`
-/// with priors centred on `given`. `None` when the reduced system cannot be factored.
+/// with priors of information `info` ([`PriorInfo::new`], built once for every round)
+/// centred on `given`. `None` when the reduced system cannot be factored.
 pub fn adjust(
     given: &[Camera],
     start: &[Camera],
-    priors: &[PosePrior],
+    info: &PriorInfo,
     tracks: &[StaticTrack],
     p: &AdjustParams,
 ) -> Option<Adjusted> {
     let nf = given.len();
-    let info = PriorInfo::new(priors)?;
     let mut state = State {
         rot: start.iter().map(|c| c.w_from_cam.rotation).collect(),
         center: start
@@ -359,7 +359,7 @@ pub fn adjust(
             .collect(),
         points: tracks.iter().map(|t| t.p_in_w).collect(),
     };
-    let (mut e, n0, ss0, _) = cost(&state, given, &info, tracks, p);
+    let (mut e, n0, ss0, _) = cost(&state, given, info, tracks, p);
     let rms0 = (ss0 / n0.max(1) as f64).sqrt();
     let mut lambda = 1e-4;
     let inv_var = 1.0 / (p.noise_px * p.noise_px);
@@ -476,7 +476,7 @@ pub fn adjust(
                 .collect(),
             points: state.points.iter().zip(&dp).map(|(s, d)| s + d).collect(),
         };
-        let (e_trial, ..) = cost(&trial, given, &info, tracks, p);
+        let (e_trial, ..) = cost(&trial, given, info, tracks, p);
         let step = dc.amax();
         if e_trial <= e {
             let done = (e - e_trial) <= 1e-10 * e.max(1.0) || step < 1e-10;
@@ -494,8 +494,8 @@ pub fn adjust(
         }
     }
     // The posterior: the undamped reduced system at the solution.
-    let (_, n1, ss1, down) = cost(&state, given, &info, tracks, p);
-    let post = posterior(&state, given, &info, tracks, p)?;
+    let (_, n1, ss1, down) = cost(&state, given, info, tracks, p);
+    let post = posterior(&state, given, info, tracks, p)?;
     let (covariance, conditional) = (post.marginal, post.conditional);
     let cameras = (0..nf)
         .map(|f| {

@@ -16,6 +16,19 @@ fn scene(pose_noise_deg: f64, pose_noise_units: f64, drift_deg: f64) -> asfm_sim
     asfm_sim::run(&Default::default(), &params, &NoProgress).unwrap()
 }
 
+/// The rayspace of `obs` at the track noise the sim used (0.5 px).
+fn rayspace_of(obs: &asfm_types::Observations, params: &Params) -> asfm_types::RaySpace {
+    run(
+        &Input {
+            observations: obs,
+            noise_px: Some(0.5),
+        },
+        params,
+        &NoProgress,
+    )
+    .unwrap()
+}
+
 /// RMS attitude (degrees) and position (units) error of `est` against `truth`.
 fn errors(est: &[Iso3], truth: &[Iso3]) -> (f64, f64) {
     let n = est.len() as f64;
@@ -65,15 +78,7 @@ fn refinement_against_the_main_body_removes_most_of_the_pose_error() {
     let out = scene(0.05, 0.05, 0.0);
     let obs = &out.observations;
     let truth = out.truth.w_from_cam.as_ref().unwrap();
-    let rays = run(
-        &Input {
-            observations: obs,
-            noise_px: Some(0.5),
-        },
-        &Params::default(),
-        &NoProgress,
-    )
-    .unwrap();
+    let rays = rayspace_of(obs, &Params::default());
     let r = rays.refinement.as_ref().expect("noisy poses are refined");
     let given: Vec<Iso3> = obs
         .cameras
@@ -140,30 +145,14 @@ fn refinement_against_the_main_body_removes_most_of_the_pose_error() {
 #[test]
 fn exact_poses_and_refinement_off_leave_the_cameras_alone() {
     let exact = scene(0.0, 0.0, 0.0);
-    let rays = run(
-        &Input {
-            observations: &exact.observations,
-            noise_px: Some(0.5),
-        },
-        &Params::default(),
-        &NoProgress,
-    )
-    .unwrap();
+    let rays = rayspace_of(&exact.observations, &Params::default());
     assert!(rays.refinement.is_none(), "exact poses are not refined");
     let noisy = scene(0.05, 0.0, 0.0);
     let off = Params {
         refine_cameras: false,
         ..Params::default()
     };
-    let rays = run(
-        &Input {
-            observations: &noisy.observations,
-            noise_px: Some(0.5),
-        },
-        &off,
-        &NoProgress,
-    )
-    .unwrap();
+    let rays = rayspace_of(&noisy.observations, &off);
     assert!(rays.refinement.is_none());
 }
 
@@ -175,11 +164,7 @@ fn posterior_draws_have_the_refined_poses_covariance() {
         refine_draws: 300,
         ..Params::default()
     };
-    let input = Input {
-        observations: obs,
-        noise_px: Some(0.5),
-    };
-    let rays = run(&input, &params, &NoProgress).unwrap();
+    let rays = rayspace_of(obs, &params);
     let r = rays.refinement.as_ref().expect("noisy poses are refined");
     assert_eq!(r.posterior_draws.len(), 300);
     assert!(r.posterior_draws.iter().all(|d| d.len() == r.cameras.len()));
@@ -204,20 +189,18 @@ fn posterior_draws_have_the_refined_poses_covariance() {
         "draws / posterior {ratio:.3}"
     );
     // The draws come from the seed: the same seed gives the same draws, another seed others.
-    let again = run(&input, &params, &NoProgress).unwrap();
+    let again = rayspace_of(obs, &params);
     assert_eq!(
         again.refinement.as_ref().unwrap().posterior_draws,
         r.posterior_draws
     );
-    let other = run(
-        &input,
+    let other = rayspace_of(
+        obs,
         &Params {
             refine_draw_seed: 1,
             ..params.clone()
         },
-        &NoProgress,
-    )
-    .unwrap();
+    );
     assert_ne!(other.refinement.unwrap().posterior_draws, r.posterior_draws);
 }
 
@@ -240,15 +223,7 @@ fn a_stated_drift_is_used_as_one_and_beats_its_per_frame_marginal() {
         c.pose_prior = Some(asfm_types::PosePrior::independent(p.marginal()));
     }
     let refine = |obs: &asfm_types::Observations| {
-        let rays = run(
-            &Input {
-                observations: obs,
-                noise_px: Some(0.5),
-            },
-            &Params::default(),
-            &NoProgress,
-        )
-        .unwrap();
+        let rays = rayspace_of(obs, &Params::default());
         let r = rays.refinement.expect("drifting poses are refined");
         let refined: Vec<Iso3> = r.cameras.iter().map(|c| c.w_from_cam).collect();
         (errors(&refined, truth).0, pixel_error(&refined, &out))

@@ -960,9 +960,7 @@ fn gather(obs: &Observations, points: &[usize], a: usize, b: usize) -> Tracks {
 pub(crate) fn segment(obs: &Observations, params: &Params) -> Result<Segmentation, Error> {
     let frames = obs.frames();
     let n_all = obs.points();
-    let active: Vec<usize> = (0..n_all)
-        .filter(|&p| obs.tracks.track_len(p) >= params.min_common_frames)
-        .collect();
+    let active = active_tracks(obs, params);
     let mut labels_out: Vec<Option<usize>> = vec![None; n_all];
     if active.len() < 2 || frames < 2 {
         return Ok(Segmentation {
@@ -976,11 +974,7 @@ pub(crate) fn segment(obs: &Observations, params: &Params) -> Result<Segmentatio
             ),
         });
     }
-    let (a, b, core) = core_window(frames, active.len(), params.min_common_frames, |f, i| {
-        obs.tracks.is_visible(f, active[i])
-    });
-    let core_points: Vec<usize> = core.iter().map(|&i| active[i]).collect();
-    let core_tracks = gather(obs, &core_points, a, b);
+    let (a, b, core, core_tracks) = core_tracks(obs, &active, params);
     let (choice, count_note) = match params.k {
         SegmentCount::Fixed(k) => (rsim_labels(&core_tracks, k, params)?, String::new()),
         SegmentCount::Auto(_) => {
@@ -1052,7 +1046,7 @@ pub(crate) fn segment(obs: &Observations, params: &Params) -> Result<Segmentatio
             "rsim r={} k={} core={} tracks x frames {a}..{b}{refine_note}{count_note}",
             choice.rank,
             choice.k,
-            core_points.len()
+            core.len()
         ),
     })
 }
@@ -1061,9 +1055,7 @@ pub(crate) fn segment(obs: &Observations, params: &Params) -> Result<Segmentatio
 /// evaluated (no early stop), for studies of the criterion.
 pub(crate) fn count_evidence(obs: &Observations, params: &Params) -> Result<CountEvidence, Error> {
     let frames = obs.frames();
-    let active: Vec<usize> = (0..obs.points())
-        .filter(|&p| obs.tracks.track_len(p) >= params.min_common_frames)
-        .collect();
+    let active = active_tracks(obs, params);
     if active.len() < 2 || frames < 2 {
         return Err(Error::InvalidInput {
             what: format!(
@@ -1073,9 +1065,31 @@ pub(crate) fn count_evidence(obs: &Observations, params: &Params) -> Result<Coun
             ),
         });
     }
-    let (a, b, core) = core_window(frames, active.len(), params.min_common_frames, |f, i| {
-        obs.tracks.is_visible(f, active[i])
-    });
-    let core_points: Vec<usize> = core.iter().map(|&i| active[i]).collect();
-    auto_count(&gather(obs, &core_points, a, b), params, true)
+    let (_, _, _, tracks) = core_tracks(obs, &active, params);
+    auto_count(&tracks, params, true)
+}
+
+/// The tracks with at least `min_common_frames` sightings, the only ones segmented.
+fn active_tracks(obs: &Observations, params: &Params) -> Vec<usize> {
+    (0..obs.points())
+        .filter(|&p| obs.tracks.track_len(p) >= params.min_common_frames)
+        .collect()
+}
+
+/// The core window `[a, b)` over the `active` tracks ([`core_window`]), the indices into
+/// `active` of the tracks seen in all of it, and those tracks over the window.
+fn core_tracks(
+    obs: &Observations,
+    active: &[usize],
+    params: &Params,
+) -> (usize, usize, Vec<usize>, Tracks) {
+    let (a, b, core) = core_window(
+        obs.frames(),
+        active.len(),
+        params.min_common_frames,
+        |f, i| obs.tracks.is_visible(f, active[i]),
+    );
+    let points: Vec<usize> = core.iter().map(|&i| active[i]).collect();
+    let tracks = gather(obs, &points, a, b);
+    (a, b, core, tracks)
 }

@@ -148,16 +148,23 @@ fn lsa_separates_two_and_three_independent_bodies_at_one_pixel_noise() {
 }
 
 fn segment_affine(obs: &Observations, k: SegmentCount) -> asfm_types::Segmentation {
-    let params = Params {
-        k,
-        ..Params::default()
-    };
+    segment_with(
+        obs,
+        &Params {
+            k,
+            ..Params::default()
+        },
+    )
+}
+
+/// The segmentation of camera-less `obs` with `params`.
+fn segment_with(obs: &Observations, params: &Params) -> asfm_types::Segmentation {
     run(
         &Input {
             observations: obs,
             rayspace: None,
         },
-        &params,
+        params,
         &NoProgress,
     )
     .unwrap()
@@ -216,20 +223,14 @@ fn the_spectral_count_is_the_default_and_merges_bodies() {
 
 /// The segmentation with `k = auto` and the residual count.
 fn segment_residual_count(obs: &Observations) -> asfm_types::Segmentation {
-    let params = Params {
-        k: SegmentCount::AUTO,
-        count: CountMethod::Residual,
-        ..Params::default()
-    };
-    run(
-        &Input {
-            observations: obs,
-            rayspace: None,
+    segment_with(
+        obs,
+        &Params {
+            k: SegmentCount::AUTO,
+            count: CountMethod::Residual,
+            ..Params::default()
         },
-        &params,
-        &NoProgress,
     )
-    .unwrap()
 }
 
 #[test]

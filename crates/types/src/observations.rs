@@ -49,6 +49,13 @@ impl Intrinsics {
     }
 }
 
+/// The RMS per-axis standard deviations of a pose covariance: (`√(tr Σ_θθ / 3)` radians,
+/// `√(tr Σ_CC / 3)` units).
+fn rms_sigmas(c: &[[f64; 6]; 6]) -> (f64, f64) {
+    let rms = |axes: std::ops::Range<usize>| (axes.map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt();
+    (rms(0..3), rms(3..6))
+}
+
 /// How well a camera pose is known: the covariance of its error, a 6 × 6 matrix over
 /// (attitude error, position error). The attitude error is the rotation vector `δθ` (radians,
 /// in w) with `R_true = exp([δθ]×) R_given` for `R = w_from_cam.rotation`; the position error
@@ -123,35 +130,25 @@ impl PosePrior {
     /// The RMS attitude standard deviation per axis of the marginal error, radians
     /// (`√(tr Σ_θθ / 3)`, Σ = covariance + drift).
     pub fn attitude_sigma_rad(&self) -> f64 {
-        let m = self.marginal();
-        ((0..3).map(|i| m[i][i]).sum::<f64>() / 3.0).sqrt()
+        rms_sigmas(&self.marginal()).0
     }
 
     /// The RMS position standard deviation per axis of the marginal error, units
     /// (`√(tr Σ_CC / 3)`).
     pub fn position_sigma(&self) -> f64 {
-        let m = self.marginal();
-        ((3..6).map(|i| m[i][i]).sum::<f64>() / 3.0).sqrt()
+        rms_sigmas(&self.marginal()).1
     }
 
     /// The RMS per-axis standard deviations of the per-frame part alone: (attitude radians,
     /// position units).
     pub fn independent_sigmas(&self) -> (f64, f64) {
-        let c = &self.covariance;
-        (
-            ((0..3).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
-            ((3..6).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
-        )
+        rms_sigmas(&self.covariance)
     }
 
     /// The RMS per-axis standard deviations of the drift at this frame: (attitude radians,
     /// position units).
     pub fn drift_sigmas(&self) -> (f64, f64) {
-        let c = &self.drift;
-        (
-            ((0..3).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
-            ((3..6).map(|i| c[i][i]).sum::<f64>() / 3.0).sqrt(),
-        )
+        rms_sigmas(&self.drift)
     }
 
     /// `None` when both covariances are finite, symmetric (to 10⁻⁹ relative) and positive
