@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 /// The four bytes every artifact file starts with.
 pub const MAGIC: [u8; 4] = *b"ASFM";
 /// The container format this build writes and reads.
-pub const FORMAT_VERSION: u16 = 5;
+pub const FORMAT_VERSION: u16 = 6;
 
 /// A blake3 digest.
 pub type Digest = [u8; 32];

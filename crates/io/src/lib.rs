@@ -11,7 +11,7 @@
 //! | bytes | field |
 //! |-------|-------|
 //! | 4     | magic `ASFM` |
-//! | 2     | format version ([`FORMAT_VERSION`], 5) |
+//! | 2     | format version ([`FORMAT_VERSION`], 6) |
 //! | 2     | artifact kind code ([`asfm_types::ArtifactKind::code`]) |
 //! | 4     | header length in bytes, including this prefix and the header checksum |
 //! | 2 + n | producing stage name (u16 length, UTF-8) |

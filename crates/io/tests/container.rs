@@ -269,7 +269,7 @@ fn header_bytes_are_pinned() {
     let bytes = encode(&segmentation(), &provenance()).unwrap();
     let mut expected = Vec::new();
     expected.extend_from_slice(b"ASFM");
-    expected.extend_from_slice(&5u16.to_le_bytes()); // format version
+    expected.extend_from_slice(&6u16.to_le_bytes()); // format version
     expected.extend_from_slice(&4u16.to_le_bytes()); // kind: segmentation
     let header_len: u32 =
         4 + 2 + 2 + 4 + (2 + 5) + 4 + 32 + 2 + (2 + 12 + 32) + (2 + 12 + 32) + 8 + 32 + 8;
@@ -290,7 +290,7 @@ fn header_bytes_are_pinned() {
     expected.extend_from_slice(blake3::hash(payload).as_bytes());
     let check = blake3::hash(&expected);
     expected.extend_from_slice(&check.as_bytes()[..8]);
-    assert_eq!(FORMAT_VERSION, 5);
+    assert_eq!(FORMAT_VERSION, 6);
     assert_eq!(&bytes[..header_len as usize], &expected[..]);
 }
 
@@ -369,7 +369,7 @@ fn every_damage_is_named_and_none_panics() {
     newer[4..6].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
     let e =
         read_artifact::<Segmentation>(&write_tmp(dir.path(), "newer.asfm", &newer)).unwrap_err();
-    assert!(matches!(e, Error::NewerFormat { found: 6, .. }), "{e}");
+    assert!(matches!(e, Error::NewerFormat { found: 7, .. }), "{e}");
     assert!(e.to_string().contains("newer"), "{e}");
 
     let mut older = good.clone();

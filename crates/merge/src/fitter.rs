@@ -48,6 +48,12 @@ pub trait Fitter: Sync {
         self.fit(component, points, fixed_in_world, effort, progress)
     }
 
+    /// The track noise σ (pixels per coordinate) the stages measured, when the fitter knows
+    /// it; the level of a well-fitted body ([`crate::level::fit_level`]) needs it.
+    fn noise_px(&self) -> Option<f64> {
+        None
+    }
+
     /// The cost the merge test compares: comparable between bodies of different sizes.
     fn normalized_cost(&self, body: &RigidBody) -> f64;
 
@@ -140,6 +146,10 @@ impl<F: Fitter + ?Sized> Fitter for &F {
         (**self).normalized_cost(body)
     }
 
+    fn noise_px(&self) -> Option<f64> {
+        (**self).noise_px()
+    }
+
     fn sighting_count(&self, p: PointIdx) -> Option<usize> {
         (**self).sighting_count(p)
     }
@@ -200,6 +210,10 @@ pub fn all_points_cost(body: &RigidBody) -> f64 {
 
 #[cfg(feature = "rigid")]
 impl Fitter for RigidFitter<'_> {
+    fn noise_px(&self) -> Option<f64> {
+        Some(self.rayspace.noise_px).filter(|s| s.is_finite() && *s > 0.0)
+    }
+
     fn sighting_count(&self, p: PointIdx) -> Option<usize> {
         (p < self.observations.points()).then(|| self.observations.tracks.track_len(p))
     }

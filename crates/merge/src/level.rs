@@ -115,6 +115,32 @@ pub fn derived_level(side: &SideCounts, other: &SideCounts, alpha: f64) -> Level
     }
 }
 
+/// The highest own cost (median over a side's points of the mean squared reprojection error
+/// per sighting, pixels²) of a rigid body fitted at noise σ per coordinate: a sighting's two
+/// coordinates give `2σ²` less the share the side's own fit takes (`1 − h`, the leverage of
+/// [`derived_level`]), with the same spread of a median as there at significance `alpha`.
+/// +∞ when the side has no residual freedom.
+pub fn fit_level(side: &SideCounts, noise_px: f64, alpha: f64) -> f64 {
+    if side.points == 0 || side.sightings == 0 {
+        return f64::INFINITY;
+    }
+    let pose_lev = if side.fixed {
+        0.0
+    } else {
+        3.0 / side.per_frame()
+    };
+    let own_free = 1.0 - 1.5 / side.per_point() - pose_lev;
+    if own_free <= 0.0 {
+        return f64::INFINITY;
+    }
+    let dof = 2.0 * side.per_point() * own_free;
+    let spread = MEDIAN_SPREAD * (2.0 / dof).sqrt() / (side.points as f64).sqrt();
+    2.0 * noise_px
+        * noise_px
+        * own_free
+        * (1.0 + asfm_types::stats::normal_quantile_upper(alpha) * spread)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -149,6 +175,16 @@ mod tests {
         assert!(small > big, "{small} vs {big}");
         let stricter = derived_level(&side(10, 8, 20, false), &other, 1e-6).level;
         assert!(stricter > small);
+    }
+
+    #[test]
+    fn a_fit_at_the_noise_costs_about_two_sigma_squared() {
+        // 128 points over 47 frames each: 2σ² (1 − h) ≈ 0.44 at σ = 0.5, a few per cent wider.
+        let arm = side(128, 47, 100, false);
+        let g = fit_level(&arm, 0.5, 1e-3);
+        assert!((0.44..0.5).contains(&g), "{g}");
+        assert!(fit_level(&arm, 1.0, 1e-3) > 3.9 * g);
+        assert!(fit_level(&side(3, 2, 2, false), 0.5, 1e-3).is_infinite());
     }
 
     #[test]

@@ -92,8 +92,9 @@ use serde::{Deserialize, Serialize};
 /// is decided at a start, by a probe, or by the trial, whichever settles it first, and the
 /// undecided band is refitted with trial effort instead of full effort; 15: a point whose
 /// motion fits several components equally goes to the one whose confidently assigned points
-/// lie nearest).
-pub const STAGE_VERSION: u32 = 15;
+/// lie nearest; 16: a pair whose sides hold the sides of a pair rejected clearly between
+/// two bodies fitted at the noise level is rejected without a fit).
+pub const STAGE_VERSION: u32 = 16;
 
 /// The rigid-body optimizer's parameters (asfm-rigid's `Params`).
 #[cfg(feature = "rigid")]

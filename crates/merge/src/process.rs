@@ -47,6 +47,41 @@ struct TrialResult {
     rank: f64,
 }
 
+/// A pair rejected by a fitted union at a ratio of at least `refit_below`, both sides fitted
+/// at the noise level ([`fitted_at_noise`]): far from the level, so not a question of chance
+/// or of the trial's start.
+struct ClearRejection {
+    /// Input segments of one side, increasing.
+    a: Vec<usize>,
+    /// Input segments of the other side, increasing.
+    b: Vec<usize>,
+    /// The deciding side's ratio.
+    ratio: f64,
+    /// Its level.
+    level: f64,
+}
+
+impl ClearRejection {
+    /// Whether one of `x`, `y` contains side `a` and the other side `b`: then the union of
+    /// `x` and `y` holds this rejected union, and cannot be rigid.
+    fn contained_in(&self, x: &Component, y: &Component) -> bool {
+        let sub =
+            |s: &[usize], c: &Component| s.iter().all(|i| c.segments.binary_search(i).is_ok());
+        (sub(&self.a, x) && sub(&self.b, y)) || (sub(&self.a, y) && sub(&self.b, x))
+    }
+}
+
+/// Whether a component's own body explains its points as a rigid body at the measured noise
+/// does: its cost below [`crate::level::fit_level`]. A trial started from such bodies that
+/// fails far above its level fails for the motion, not for a poor start (a side that holds
+/// outliers or two parts, or that stopped in a wrong minimum, costs more).
+fn fitted_at_noise(c: &Component, fitter: &dyn Fitter, params: &Params) -> bool {
+    let (Some(noise), Some(counts)) = (fitter.noise_px(), side_counts(c, fitter)) else {
+        return false;
+    };
+    c.cost <= crate::level::fit_level(&counts, noise, params.merge_alpha)
+}
+
 fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
     let mut v: Vec<usize> = a.iter().chain(b).copied().collect();
     v.sort_unstable();
@@ -368,9 +403,15 @@ pub fn merge_with(
     // Pairs already tried and not merged, keyed by the segments of both sides: a pair is tried
     // again only when one side has changed.
     let mut tried: BTreeSet<(Vec<usize>, Vec<usize>)> = BTreeSet::new();
+    // Pairs rejected clearly (ratio at least `refit_below`, so no refit was tried): a subset of
+    // a rigid body is rigid, so a pair whose sides contain such a pair's sides is not rigid
+    // either and is not fitted (stage version 16, docs/method/merge.md "Rejections are
+    // inherited").
+    let mut clear_rejections: Vec<ClearRejection> = Vec::new();
     let initial_bodies: Vec<&RigidBody> = comps.iter().map(|c| &c.body).collect();
     let max_gap = point_spacing(&initial_bodies)
         .map_or(f64::INFINITY, |spacing| params.max_gap_spacings * spacing);
+    let derived = params.gamma_c == PxLevel::Auto && params.merge_cost == MergeCost::PerSide;
     let mut rounds_run = 0;
     for round in 0..params.max_rounds {
         rounds_run = round + 1;
@@ -395,13 +436,33 @@ pub fn merge_with(
                 }
             }
         }
-        let todo: Vec<(usize, usize, usize)> = nominated
-            .into_iter()
-            .filter(|((a, b), _)| {
-                !tried.contains(&(comps[*a].segments.clone(), comps[*b].segments.clone()))
-            })
-            .map(|((a, b), m)| (a, b, m))
-            .collect();
+        let mut todo: Vec<(usize, usize, usize)> = Vec::new();
+        for ((a, b), m) in nominated {
+            let (ca, cb) = (&comps[a], &comps[b]);
+            if tried.contains(&(ca.segments.clone(), cb.segments.clone())) {
+                continue;
+            }
+            match clear_rejections.iter().find(|r| r.contained_in(ca, cb)) {
+                None => todo.push((a, b, m)),
+                Some(r) => {
+                    tried.insert((ca.segments.clone(), cb.segments.clone()));
+                    log.push(MergeTrial {
+                        round: round as u32,
+                        a,
+                        b,
+                        segments_a: ca.segments.clone(),
+                        segments_b: cb.segments.clone(),
+                        nominated_by: MATRIX_NAMES[m].to_string(),
+                        cost_a: ca.cost,
+                        cost_b: cb.cost,
+                        cost_union: r.ratio,
+                        threshold: r.level,
+                        decision: MergeDecision::Rejected,
+                        basis: TrialBasis::Inherited,
+                    });
+                }
+            }
+        }
         if todo.is_empty() {
             break;
         }
@@ -487,6 +548,20 @@ pub fn merge_with(
             let (ca, cb) = (&comps[r.a], &comps[r.b]);
             if matches!(decision, MergeDecision::Failed | MergeDecision::Rejected) {
                 tried.insert((ca.segments.clone(), cb.segments.clone()));
+            }
+            if decision == MergeDecision::Rejected
+                && derived
+                && r.body.is_ok()
+                && r.cost_union >= params.refit_below
+                && fitted_at_noise(ca, fitter, params)
+                && fitted_at_noise(cb, fitter, params)
+            {
+                clear_rejections.push(ClearRejection {
+                    a: ca.segments.clone(),
+                    b: cb.segments.clone(),
+                    ratio: r.cost_union,
+                    level: r.threshold,
+                });
             }
             log.push(MergeTrial {
                 round: round as u32,

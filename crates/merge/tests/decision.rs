@@ -1,6 +1,7 @@
 //! The order of evidence in a merge trial (stage version 14), with a fitter whose answers are
 //! known: a pair that passes at a start is accepted without a probe, a pair that does not is
-//! probed and then tried in full, and only accepted unions are fitted further.
+//! probed and then tried in full, and only accepted unions are fitted further; a pair that
+//! holds a clearly rejected pair is rejected without a fit (stage version 16).
 
 use asfm_merge::reassign::PointScore;
 use asfm_merge::{Effort, Fitter, Params, merge_with};
@@ -14,6 +15,9 @@ use std::sync::Mutex;
 /// part's at 100 px², whatever was fitted.
 struct KnownFitter {
     part: Vec<usize>,
+    /// The noise σ the fitter reports: a body's own cost (1 px²) is at the noise level with
+    /// σ = 0.82 px (`2σ² (1 − h)` with h = 0.25 here), far above it with σ = 0.5 px.
+    noise: Option<f64>,
     /// Every fit asked for: (points, effort).
     calls: Mutex<Vec<(usize, Effort)>>,
 }
@@ -71,6 +75,10 @@ impl Fitter for KnownFitter {
         body.point_rms_px.iter().map(|r| r * r).sum::<f64>() / body.points.len() as f64
     }
 
+    fn noise_px(&self) -> Option<f64> {
+        self.noise
+    }
+
     fn sighting_count(&self, _p: PointIdx) -> Option<usize> {
         Some(SIGHTINGS)
     }
@@ -93,9 +101,9 @@ impl Fitter for KnownFitter {
     }
 }
 
-#[test]
-fn a_pair_passing_at_a_start_is_accepted_without_a_probe() {
-    // Four segments of 30 points: two of part 0, two of part 1.
+/// Four segments of 30 points, two of part 0 and two of part 1, merged with a fitter that
+/// reports noise `noise`; the log and the fits asked for.
+fn four_segments(noise: Option<f64>) -> (asfm_types::Merged, Vec<(usize, Effort)>, Params) {
     let part: Vec<usize> = (0..120).map(|p| p / 60).collect();
     let labels: Vec<Option<usize>> = (0..120).map(|p| Some(p / 30)).collect();
     let seg = Segmentation {
@@ -106,6 +114,7 @@ fn a_pair_passing_at_a_start_is_accepted_without_a_probe() {
     };
     let fitter = KnownFitter {
         part,
+        noise,
         calls: Mutex::new(Vec::new()),
     };
     let bodies = (0..4)
@@ -120,8 +129,32 @@ fn a_pair_passing_at_a_start_is_accepted_without_a_probe() {
         ..Params::default()
     };
     let merged = merge_with(120, &seg, &rigid, &params, &fitter, &NoProgress).unwrap();
-    assert_eq!(merged.segmentation.segments, 2, "{:#?}", merged.log);
     let calls = fitter.calls.lock().unwrap().clone();
+    (merged, calls, params)
+}
+
+#[test]
+fn a_clear_rejection_is_not_inherited_from_sides_fitted_above_the_noise() {
+    // σ = 0.5 px: the bodies' own cost of 1 px² is twice what a rigid body's fit leaves, so a
+    // failed trial between them may be a poor start; the unions of round 1 are fitted.
+    let (merged, _, _) = four_segments(Some(0.5));
+    assert_eq!(merged.segmentation.segments, 2, "{:#?}", merged.log);
+    let later: Vec<_> = merged.log.iter().filter(|t| t.round > 0).collect();
+    assert!(!later.is_empty(), "{:#?}", merged.log);
+    for t in later {
+        assert_eq!(t.basis, TrialBasis::Trial, "{t:?}");
+        assert_eq!(t.decision, MergeDecision::Rejected, "{t:?}");
+    }
+    // Nor without a measured noise.
+    let (merged, _, _) = four_segments(None);
+    assert!(merged.log.iter().all(|t| t.basis != TrialBasis::Inherited));
+}
+
+#[test]
+fn a_pair_passing_at_a_start_is_accepted_without_a_probe() {
+    // Four segments of 30 points: two of part 0, two of part 1, fitted at the noise.
+    let (merged, calls, params) = four_segments(Some(0.82));
+    assert_eq!(merged.segmentation.segments, 2, "{:#?}", merged.log);
     for t in &merged.log {
         let same = (t.segments_a[0] < 2) == (t.segments_b[0] < 2);
         if same {
@@ -135,23 +168,35 @@ fn a_pair_passing_at_a_start_is_accepted_without_a_probe() {
                 ),
                 "{t:?}"
             );
-        } else {
+        } else if t.round == 0 {
             // Two parts: the start fails, the probe fails, the trial decides; the ratio
             // (100) is far above `refit_below`, so nothing is refitted.
             assert_eq!(t.basis, TrialBasis::Trial, "{t:?}");
             assert_eq!(t.decision, MergeDecision::Rejected, "{t:?}");
+        } else {
+            // The unions of round 0 against each other: each side holds a side of a pair
+            // rejected clearly in round 0, so the pair is rejected without a fit.
+            assert_eq!(t.basis, TrialBasis::Inherited, "{t:?}");
+            assert_eq!(t.decision, MergeDecision::Rejected, "{t:?}");
+            assert!(t.cost_union >= params.refit_below, "{t:?}");
         }
     }
+    assert!(
+        merged.log.iter().any(|t| t.basis == TrialBasis::Inherited),
+        "{:#?}",
+        merged.log
+    );
     let count = |e: Effort| calls.iter().filter(|(_, x)| *x == e).count();
-    let rejected = merged
+    let fitted_rejections = merged
         .log
         .iter()
-        .filter(|t| t.decision == MergeDecision::Rejected)
+        .filter(|t| t.decision == MergeDecision::Rejected && t.basis == TrialBasis::Trial)
         .count();
-    // One probe and one rest per rejected pair; one trial per merge (the accepted union's
-    // body, from its passing side); one final refit per union.
-    assert_eq!(count(Effort::Probe), rejected, "{calls:?}");
-    assert_eq!(count(Effort::Rest), rejected, "{calls:?}");
+    // One probe and one rest per rejected pair that was fitted, none for an inherited one;
+    // one trial per merge (the accepted union's body, from its passing side); one final
+    // refit per union.
+    assert_eq!(count(Effort::Probe), fitted_rejections, "{calls:?}");
+    assert_eq!(count(Effort::Rest), fitted_rejections, "{calls:?}");
     assert_eq!(count(Effort::Trial), 2, "{calls:?}");
     assert_eq!(count(Effort::Final), 2, "{calls:?}");
 }

@@ -501,7 +501,7 @@ impl BodyProblem<'_> {
         let od = 6 * nf;
         // The reduced system, column-major, only its lower triangle is filled and read
         // (`s[c * dim + r]`, r ≥ c); a diagonal 6 × 6 block is filled whole.
-        let mut s = vec![0.0f64; dim * dim];
+        let mut s = ReducedBuffer::zeroed(dim * dim);
         let mut rhs = vec![0.0f64; dim];
         // Constraint coupling B = Σ W_p V_p⁻¹ (dim × 3, column-major), A = Σ V_p⁻¹,
         // h = Σ V_p⁻¹ g_p.
@@ -984,6 +984,52 @@ fn schur_fill(rows: &FillRows, nf: usize, s: &mut [f64], dim: usize) {
                 Par::Seq,
             );
         }
+    }
+}
+
+thread_local! {
+    /// The reduced system's storage, kept between the steps this thread computes: at 100
+    /// frames it is a 603 × 603 square (2.9 MB), and allocating it afresh for every step (every
+    /// damping trial of every merge trial) cost a page fault per 4 KiB, about 7 % of the merge
+    /// stage. Reusing it changes no value (it is zeroed before use).
+    static REDUCED_STORAGE: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A zeroed `f64` buffer borrowed from this thread's [`REDUCED_STORAGE`] and given back when
+/// dropped (a nested step on the same thread, while rayon waits, gets a fresh one).
+struct ReducedBuffer(Vec<f64>);
+
+impl ReducedBuffer {
+    fn zeroed(len: usize) -> Self {
+        let mut v = REDUCED_STORAGE.with(|b| std::mem::take(&mut *b.borrow_mut()));
+        v.clear();
+        v.resize(len, 0.0);
+        Self(v)
+    }
+}
+
+impl Drop for ReducedBuffer {
+    fn drop(&mut self) {
+        let v = std::mem::take(&mut self.0);
+        REDUCED_STORAGE.with(|b| {
+            let mut b = b.borrow_mut();
+            if b.capacity() < v.capacity() {
+                *b = v;
+            }
+        });
+    }
+}
+
+impl std::ops::Deref for ReducedBuffer {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for ReducedBuffer {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        &mut self.0
     }
 }
 

@@ -30,6 +30,11 @@ pub enum TrialBasis {
     Trial,
     /// The trial continued from each side's motion in turn, the better kept.
     Refit,
+    /// Not fitted: one side contains one side and the other the other side of a pair
+    /// rejected clearly before (merge stage version 16), whose ratio and level are logged. A
+    /// subset of a rigid body is rigid, so this union cannot be. Added in artifact format
+    /// version 6.
+    Inherited,
 }
 
 /// One pair tried by the merge stage.
