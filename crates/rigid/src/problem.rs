@@ -501,7 +501,7 @@ impl BodyProblem<'_> {
         let od = 6 * nf;
         // The reduced system, column-major, only its lower triangle is filled and read
         // (`s[c * dim + r]`, r ≥ c); a diagonal 6 × 6 block is filled whole.
-        let mut s = ReducedBuffer::zeroed(dim * dim);
+        let mut s = ReducedBuffer::lower_zeroed(dim);
         let mut rhs = vec![0.0f64; dim];
         // Constraint coupling B = Σ W_p V_p⁻¹ (dim × 3, column-major), A = Σ V_p⁻¹,
         // h = Σ V_p⁻¹ g_p.
@@ -991,7 +991,7 @@ thread_local! {
     /// The reduced system's storage, kept between the steps this thread computes: at 100
     /// frames it is a 603 × 603 square (2.9 MB), and allocating it afresh for every step (every
     /// damping trial of every merge trial) cost a page fault per 4 KiB, about 7 % of the merge
-    /// stage. Reusing it changes no value (it is zeroed before use).
+    /// stage. Reusing it changes no value (what is read is zeroed before use).
     static REDUCED_STORAGE: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
@@ -1000,10 +1000,19 @@ thread_local! {
 struct ReducedBuffer(Vec<f64>);
 
 impl ReducedBuffer {
-    fn zeroed(len: usize) -> Self {
+    /// A `dim × dim` column-major buffer whose lower triangle and diagonal 6 × 6 blocks (all
+    /// that the reduced system writes and its Cholesky reads) are zero; the entries above
+    /// them keep whatever an earlier step left (a fresh buffer is zero throughout).
+    fn lower_zeroed(dim: usize) -> Self {
         let mut v = REDUCED_STORAGE.with(|b| std::mem::take(&mut *b.borrow_mut()));
-        v.clear();
-        v.resize(len, 0.0);
+        if v.len() == dim * dim {
+            for c in 0..dim {
+                v[c * dim + 6 * (c / 6)..(c + 1) * dim].fill(0.0);
+            }
+        } else {
+            v.clear();
+            v.resize(dim * dim, 0.0);
+        }
         Self(v)
     }
 }
