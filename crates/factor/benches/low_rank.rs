@@ -1,5 +1,8 @@
 //! Criterion bench: one restart of the missing-data solver on a 72 × 319 rank-4 matrix with
-//! 70 % of the entries missing and σ = 1 noise (the size of the Dino problem).
+//! 70 % of the entries missing and σ = 1 noise (the size of the trimmed Dino problem), and on
+//! the planted banded (track-shaped) 72 × 5 000 rank-4 problem at 9 % fill of
+//! `asfm_factor::planted::banded_tracks` (the size of the full Dinosaur sequence).
+use asfm_factor::planted::{BandedParams, banded_tracks};
 use asfm_factor::{LowRankParams, MatrixWithMask, low_rank_missing};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::DMatrix;
@@ -37,6 +40,10 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("72x319_rank4_70pct_missing_one_restart", |b| {
         b.iter(|| low_rank_missing(&m, 4, &params).unwrap())
+    });
+    let banded = banded_tracks(&BandedParams::default()).unwrap().observed;
+    group.bench_function("72x5000_rank4_banded_9pct_fill_one_restart", |b| {
+        b.iter(|| low_rank_missing(&banded, 4, &params).unwrap())
     });
     group.finish();
 }

@@ -13,6 +13,7 @@
 //! | [`tk`] | Tomasi-Kanade: registration, rank-3 SVD (faer), metric upgrade `G l = b`, `L = A Aᵀ`; the homogeneous rank-4 form | seed 000 eqs. 2-11, 26-36 |
 //! | [`multibody`] | shape interaction matrix `Q = V Vᵀ`, grouping, rank per body | seed 000 eqs. 2, 13; Costeira-Kanade |
 //! | [`lowrank`] | rank-r factorization with missing data: damped variable projection, restarts | Wiberg family (Okatani-Deguchi, Hong-Fitzgibbon) |
+//! | [`planted`] | planted missing-data problems with track-shaped (banded) masks, for tests and benches | — |
 //! | [`hierarchy`] | hierarchical factorization of a kinematic tree, linked-ends `a_t`, joint angles, 1-/2-DOF projection | seed 000 sec. 4, eqs. 14-25 |
 //! | [`refine`] | articulated weak-perspective bundle adjustment after the hierarchy (ours) | — |
 //! | [`hand`] | the seed 000 hand experiment (Table 2, Fig. 6) | seed 000 sec. 5 |
@@ -63,6 +64,7 @@ pub mod linalg;
 pub mod lowrank;
 pub mod measurement;
 pub mod multibody;
+pub mod planted;
 pub mod refine;
 pub mod scaled_ortho;
 pub mod stage;

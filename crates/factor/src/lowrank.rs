@@ -1,4 +1,5 @@
-//! Rank-r factorization with missing data: damped variable projection (Wiberg family).
+//! Rank-r factorization with missing data: damped variable projection (Wiberg family) with a
+//! ridge continuation.
 //!
 //! Minimize `f(U, V) = ‖W ⊙ (M − U Vᵀ)‖²` over `U` (m × r) and `V` (n × r). For a fixed `U`
 //! the optimal `V` is a separate small least-squares problem per column j on its observed rows
@@ -7,9 +8,25 @@
 //! Gauss-Newton steps with the Kaufman (Ruhe-Wedin) approximation of the reduced Jacobian,
 //! `J_j = −P⊥_j (S_j ⊗ v_jᵀ)`, so that `JᵀJ = Σ_j (S_jᵀ P⊥_j S_j) ⊗ (v_j v_jᵀ)` and
 //! `Jᵀr = −((W ⊙ R) V)`, damped Levenberg-Marquardt style (`JᵀJ + λ I`), as in Hong &
-//! Fitzgibbon's RW2 / Okatani & Deguchi's damped Wiberg. The gauge `U → U G` leaves φ
-//! unchanged and lies in the null space of `JᵀJ`; damping keeps the step orthogonal to it
-//! and we re-orthonormalize U (QR) after every accepted step.
+//! Fitzgibbon's RW2 / Okatani & Deguchi's damped Wiberg. U stays orthonormal: the step is
+//! confined to the horizontal space `Uᵀ Δ = 0` (the gradient is projected and
+//! `s · (U Uᵀ ⊗ I)` is added to the system, s = mean diagonal of `JᵀJ`: Hong & Fitzgibbon's
+//! projection constraint) and the trial point is the retraction `qf(U + Δ)` (thin QR).
+//!
+//! **Ridge continuation (issue 24).** On track-shaped masks (each column seen in one run of
+//! consecutive frames) the plain method falls into wrong minima from a third or more of the
+//! random starts. Each stage k minimizes the ridge-regularized reduced cost
+//! `φ_μ(U) = Σ_j min_v ‖m_j − U_j v‖² + μ ‖v‖²`, `v_j = (U_jᵀ U_j + μ I)⁻¹ U_jᵀ m_j`, on
+//! orthonormal U (there `μ ‖V‖² = μ ‖U Vᵀ‖²_F`), from the previous stage's U, with
+//! `μ = ρ_k · fill`, `ρ_k = ρ₀ · decay^k`, and the plain `φ = φ_0` once `ρ_k < ρ_end`. Large μ
+//! tends to the zero-filled PCA (`max tr(Uᵀ Σ_j m̃_j m̃_jᵀ U)`, no spurious minima); small μ
+//! bounds `‖v_j‖` of the columns whose `U_j` is nearly singular, which dominate the plain cost's
+//! landscape away from the optimum. The same RW2 approximation holds with
+//! `P_j = I − U_j (U_jᵀ U_j + μ I)⁻¹ U_jᵀ` (the top-left block of the augmented projector of
+//! `[U_j; √μ I]`). Every column is solved by Householder QR of `[U_j; √μ I]`, accurate when
+//! `U_j` is ill-conditioned (the normal equations square its condition number and gave a
+//! non-positive `JᵀJ`). A stage ends when a step lowers its cost by less than
+//! `ridge_stage_tolerance`; the start stays random.
 //!
 //! Restarts: U from a standard normal per restart, each from ChaCha8 stream `restart` of
 //! `seed`; run in parallel, reported in restart order. The report gives the best RMS over the
@@ -30,7 +47,8 @@ use rayon::prelude::*;
 pub struct LowRankParams {
     /// Number of random restarts (default 20; ≥ 1).
     pub restarts: usize,
-    /// Maximum damped Gauss-Newton iterations per restart (default 300; ≥ 1).
+    /// Maximum damped Gauss-Newton iterations per restart, over all stages of the ridge
+    /// continuation (default 500; ≥ 1).
     pub max_iterations: usize,
     /// Stop when an accepted step lowers the cost by less than this fraction (default 1e-10).
     pub tolerance: f64,
@@ -38,16 +56,32 @@ pub struct LowRankParams {
     pub agree_tol: f64,
     /// Seed of the restarts (default 0).
     pub seed: u64,
+    /// First ridge `ρ₀` of the continuation (default 1; ≥ 0, 0 = no continuation, the plain
+    /// damped RW2 from the random start). The ridge on the eliminated side is
+    /// `μ = ρ · fill`, `fill = n_obs / (m n)`: for orthonormal U that is the mean eigenvalue of
+    /// a column's `U_jᵀ U_j`, so ρ is free of the data's units and of the matrix size.
+    pub ridge_start: f64,
+    /// Factor applied to ρ after each stage (default 0.1; in (0, 1)).
+    pub ridge_decay: f64,
+    /// Once ρ falls below this, the plain cost (μ = 0) is solved (default 1e-6; in (0, 1)).
+    pub ridge_end: f64,
+    /// A ridge stage ends when an accepted step lowers its cost by less than this fraction
+    /// or no step lowers it (default 1e-4; in (0, 1)).
+    pub ridge_stage_tolerance: f64,
 }
 
 impl Default for LowRankParams {
     fn default() -> Self {
         Self {
             restarts: 20,
-            max_iterations: 300,
+            max_iterations: 500,
             tolerance: 1e-10,
             agree_tol: 1e-6,
             seed: 0,
+            ridge_start: 1.0,
+            ridge_decay: 0.1,
+            ridge_end: 1e-6,
+            ridge_stage_tolerance: 1e-4,
         }
     }
 }
@@ -78,6 +112,21 @@ impl LowRankParams {
                 "agree_tol",
                 format!("must be in (0, 1), is {}", self.agree_tol),
             );
+        }
+        if !(self.ridge_start >= 0.0 && self.ridge_start.is_finite()) {
+            return bad(
+                "ridge_start",
+                format!("must be finite and ≥ 0, is {}", self.ridge_start),
+            );
+        }
+        for (field, x) in [
+            ("ridge_decay", self.ridge_decay),
+            ("ridge_end", self.ridge_end),
+            ("ridge_stage_tolerance", self.ridge_stage_tolerance),
+        ] {
+            if !(x > 0.0 && x < 1.0) {
+                return bad(field, format!("must be in (0, 1), is {x}"));
+            }
         }
         Ok(())
     }
@@ -275,55 +324,211 @@ fn solve_restarts(
     })
 }
 
-/// Optimal V for a given U and the cost `‖W ⊙ (M − U Vᵀ)‖²`; `None` if some `U_jᵀ U_j` is
-/// singular.
+/// Scratch of [`column_fit`], reused from column to column.
+#[derive(Default)]
+struct ColumnScratch {
+    /// The augmented `[U_j; √μ E]`, column-major, overwritten by the Householder vectors.
+    a: Vec<f64>,
+    rhs: Vec<f64>,
+    beta: Vec<f64>,
+    diag: Vec<f64>,
+    /// `v_j` (r).
+    v: Vec<f64>,
+    /// `Q_top` (k × r, row-major) when asked.
+    q: Vec<f64>,
+    y: Vec<f64>,
+}
+
+/// Column j's ridge least squares `min_v ‖m_j − U_j v‖² + μ ‖E v‖²` (`E` keeps the first
+/// `rf` entries: those paired with U's orthonormal columns) by Householder QR of the
+/// augmented `[U_j; √μ E] = Q R`, which stays accurate when `U_j` is ill-conditioned (the
+/// normal equations `U_jᵀ U_j` square its condition number). Leaves `v_j` in `s.v` and, if
+/// asked, `Q_top` (the rows of Q that belong to `U_j`, k × r) in `s.q`:
+/// `P_j = I − Q_top Q_topᵀ = I − U_j (U_jᵀ U_j + μ EᵀE)⁻¹ U_jᵀ`. Returns the cost
+/// `‖e_j‖² + μ ‖E v_j‖²`, or `None` when the augmented matrix is numerically rank deficient
+/// (`|R_cc| ≤ 1e-10 max |R|`).
+#[allow(clippy::too_many_arguments)]
+fn column_fit(
+    m: &MatrixWithMask,
+    j: usize,
+    rows: &[usize],
+    u: &DMatrix<f64>,
+    rf: usize,
+    mu: f64,
+    want_q: bool,
+    s: &mut ColumnScratch,
+) -> Option<f64> {
+    let (k, r) = (rows.len(), u.ncols());
+    let aug = if mu > 0.0 { rf } else { 0 };
+    let n = k + aug;
+    if n < r {
+        return None;
+    }
+    let sm = mu.sqrt();
+    s.a.clear();
+    for c in 0..r {
+        s.a.extend(rows.iter().map(|&i| u[(i, c)]));
+        s.a.extend((0..aug).map(|a| if a == c { sm } else { 0.0 }));
+    }
+    s.rhs.clear();
+    s.rhs.extend(rows.iter().map(|&i| m.values[(i, j)]));
+    s.rhs.resize(n, 0.0);
+    s.beta.clear();
+    s.diag.clear();
+    let a = &mut s.a;
+    for c in 0..r {
+        let col = &a[c * n + c..c * n + n];
+        let norm = col.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let alpha = if col[0] > 0.0 { -norm } else { norm };
+        a[c * n + c] -= alpha;
+        let vtv: f64 = a[c * n + c..c * n + n].iter().map(|x| x * x).sum();
+        let beta = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
+        for d in c + 1..r {
+            let dotv: f64 = (c..n).map(|t| a[c * n + t] * a[d * n + t]).sum();
+            let f = beta * dotv;
+            for t in c..n {
+                a[d * n + t] -= f * a[c * n + t];
+            }
+        }
+        let dotv: f64 = (c..n).map(|t| a[c * n + t] * s.rhs[t]).sum();
+        let f = beta * dotv;
+        for t in c..n {
+            s.rhs[t] -= f * a[c * n + t];
+        }
+        s.beta.push(beta);
+        s.diag.push(alpha);
+    }
+    let big = s.diag.iter().fold(0.0f64, |b, x| b.max(x.abs()));
+    if big.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || s.diag.iter().any(|x| x.abs() <= 1e-10 * big) {
+        return None;
+    }
+    // back substitution R v = (Qᵀ rhs)[..r]; R above the diagonal is left in `a`
+    s.v.clear();
+    s.v.resize(r, 0.0);
+    for c in (0..r).rev() {
+        let mut x = s.rhs[c];
+        for d in c + 1..r {
+            x -= a[d * n + c] * s.v[d];
+        }
+        s.v[c] = x / s.diag[c];
+    }
+    let mut cost = 0.0;
+    for &i in rows {
+        let mut e = m.values[(i, j)];
+        for c in 0..r {
+            e -= u[(i, c)] * s.v[c];
+        }
+        cost += e * e;
+    }
+    for c in 0..rf {
+        cost += mu * s.v[c] * s.v[c];
+    }
+    if want_q {
+        // Q [I_r; 0] = H_0 ⋯ H_{r−1} [I_r; 0], keeping the first k rows
+        s.q.clear();
+        s.q.resize(k * r, 0.0);
+        for c in 0..r {
+            s.y.clear();
+            s.y.resize(n, 0.0);
+            s.y[c] = 1.0;
+            for t in (0..r).rev() {
+                let dotv: f64 = (t..n).map(|x| a[t * n + x] * s.y[x]).sum();
+                let f = s.beta[t] * dotv;
+                for x in t..n {
+                    s.y[x] -= f * a[t * n + x];
+                }
+            }
+            for x in 0..k {
+                s.q[x * r + c] = s.y[x];
+            }
+        }
+    }
+    cost.is_finite().then_some(cost)
+}
+
+/// Optimal V for a given U and ridge μ, and the cost `f_μ(U) = Σ_j ‖e_j‖² + μ ‖E v_j‖²`;
+/// `None` if some column's fit is singular.
 fn solve_v(
     m: &MatrixWithMask,
     pat: &Pattern,
     u: &DMatrix<f64>,
-    affine: bool,
+    rf: usize,
+    mu: f64,
 ) -> Option<(DMatrix<f64>, f64)> {
     let r = u.ncols();
-    let rf = if affine { r - 1 } else { r };
     let mut v = DMatrix::zeros(m.ncols(), r);
     let mut cost = 0.0;
+    let mut s = ColumnScratch::default();
     for (j, rows) in pat.rows_of_col.iter().enumerate() {
-        let mut gram = DMatrix::<f64>::zeros(rf, rf);
-        let mut rhs = DVector::<f64>::zeros(rf);
-        for &i in rows {
-            let x = m.values[(i, j)] - if affine { u[(i, r - 1)] } else { 0.0 };
-            for a in 0..rf {
-                rhs[a] += u[(i, a)] * x;
-                for b in a..rf {
-                    gram[(a, b)] += u[(i, a)] * u[(i, b)];
-                }
-            }
+        cost += column_fit(m, j, rows, u, rf, mu, false, &mut s)?;
+        for c in 0..r {
+            v[(j, c)] = s.v[c];
         }
-        for a in 0..rf {
-            for b in 0..a {
-                gram[(a, b)] = gram[(b, a)];
-            }
-        }
-        let vf = gram.cholesky()?.solve(&rhs);
-        let vj = DVector::from_fn(r, |a, _| if a < rf { vf[a] } else { 1.0 });
-        for &i in rows {
-            let mut e = m.values[(i, j)];
-            for a in 0..r {
-                e -= u[(i, a)] * vj[a];
-            }
-            cost += e * e;
-        }
-        v.row_mut(j).copy_from(&vj.transpose());
     }
     cost.is_finite().then_some((v, cost))
 }
 
-/// Orthonormal basis of the columns of U (thin QR).
-fn orthonormalize(u: DMatrix<f64>, affine: bool) -> DMatrix<f64> {
-    let r = u.ncols();
-    let rf = if affine { r - 1 } else { r };
+/// `(H, g, V, cost)` of [`normal_equations`].
+type NormalEquations = (DMatrix<f64>, DVector<f64>, DMatrix<f64>, f64);
+
+/// The Kaufman (RW2) normal equations at U: `H = Σ_j (S_jᵀ P_j S_j) ⊗ (v_j v_jᵀ)` over U's
+/// free columns and `g = −Jᵀr = Σ_j S_jᵀ e_j v_jᵀ`, with V and the cost; `None` if some
+/// column's fit is singular.
+fn normal_equations(
+    m: &MatrixWithMask,
+    pat: &Pattern,
+    u: &DMatrix<f64>,
+    rf: usize,
+    mu: f64,
+) -> Option<NormalEquations> {
+    let (rows, r) = (u.nrows(), u.ncols());
+    let nparam = rows * rf;
+    let mut h = DMatrix::<f64>::zeros(nparam, nparam);
+    let mut g = DVector::<f64>::zeros(nparam);
+    let mut v = DMatrix::zeros(m.ncols(), r);
+    let mut cost = 0.0;
+    let mut vv = vec![0.0; rf * rf];
+    let mut s = ColumnScratch::default();
+    for (j, orows) in pat.rows_of_col.iter().enumerate() {
+        cost += column_fit(m, j, orows, u, rf, mu, true, &mut s)?;
+        let vj = &s.v;
+        for c in 0..r {
+            v[(j, c)] = vj[c];
+        }
+        for c in 0..rf {
+            for d in 0..rf {
+                vv[c * rf + d] = vj[c] * vj[d];
+            }
+        }
+        let q = &s.q;
+        for (a, &ia) in orows.iter().enumerate() {
+            let mut e = m.values[(ia, j)];
+            for c in 0..r {
+                e -= u[(ia, c)] * vj[c];
+            }
+            for c in 0..rf {
+                g[ia * rf + c] += e * vj[c];
+            }
+            for (b, &ib) in orows.iter().enumerate() {
+                // (P_j)_ab = δ_ab − (Q_top Q_topᵀ)_ab
+                let qq: f64 = (0..r).map(|c| q[a * r + c] * q[b * r + c]).sum();
+                let pab = if a == b { 1.0 } else { 0.0 } - qq;
+                for c in 0..rf {
+                    let row = ia * rf + c;
+                    for d in 0..rf {
+                        h[(row, ib * rf + d)] += pab * vv[c * rf + d];
+                    }
+                }
+            }
+        }
+    }
+    cost.is_finite().then_some((h, g, v, cost))
+}
+
+/// Orthonormal basis of the first `rf` columns of U (thin QR); the others are kept.
+fn orthonormalize(u: DMatrix<f64>, rf: usize) -> DMatrix<f64> {
     let q = u.columns(0, rf).into_owned().qr().q();
-    let mut out = u.clone();
+    let mut out = u;
     out.columns_mut(0, rf).copy_from(&q.columns(0, rf));
     out
 }
@@ -357,119 +562,102 @@ fn solve_from(
             DMatrix::zeros(m.ncols(), r),
         )
     };
-    let mut u = if affine {
-        u0
-    } else {
-        orthonormalize(u0, false)
-    };
-    let Some((mut v, mut cost)) = solve_v(m, pat, &u, false) else {
-        return fail(0);
-    };
+    let mut u = orthonormalize(u0, rf);
+    // ridge continuation: μ = ρ · fill, ρ from `ridge_start` down by `ridge_decay` per stage
+    // until below `ridge_end`, then the plain cost (μ = 0)
+    let fill = observed as f64 / (m.nrows() * m.ncols()) as f64;
+    let mut rho = params.ridge_start;
+    let mut mu = rho * fill;
     let mut lambda = 1e-3;
     let mut converged = false;
     let mut it = 0;
     while it < params.max_iterations {
         it += 1;
-        // normal equations of the Kaufman-approximate reduced Jacobian
-        let mut h = DMatrix::<f64>::zeros(nparam, nparam);
-        let mut g = DVector::<f64>::zeros(nparam); // = −Jᵀr = (W ⊙ R) V
-        for (j, orows) in pat.rows_of_col.iter().enumerate() {
-            let k = orows.len();
-            let uj = DMatrix::from_fn(k, r, |a, c| u[(orows[a], c)]);
-            let gram = uj.transpose() * &uj;
-            let Some(ch) = gram.cholesky() else {
-                return fail(it);
-            };
-            // P⊥ = I − U_j G⁻¹ U_jᵀ
-            let x = ch.solve(&uj.transpose()); // r × k
-            let mut p_perp = -(&uj * x);
-            for a in 0..k {
-                p_perp[(a, a)] += 1.0;
-            }
-            let vj: Vec<f64> = (0..r).map(|c| v[(j, c)]).collect();
-            let mut vv = vec![0.0; r * r];
-            for c in 0..r {
-                for d in 0..r {
-                    vv[c * r + d] = vj[c] * vj[d];
-                }
-            }
-            for (a, &ia) in orows.iter().enumerate() {
-                let mut e = m.values[(ia, j)];
-                for c in 0..r {
-                    e -= u[(ia, c)] * vj[c];
-                }
+        let Some((mut h, g, _, cost)) = normal_equations(m, pat, &u, rf, mu) else {
+            return fail(it);
+        };
+        let scale = (0..nparam).map(|i| h[(i, i)]).sum::<f64>() / nparam as f64;
+        let scale = if scale > 0.0 && scale.is_finite() {
+            scale
+        } else {
+            1.0
+        };
+        // the step is confined to the horizontal space (Δ ⊥ span of U's free columns): the
+        // gradient is projected and `scale · (U_f U_fᵀ ⊗ I)` penalizes the vertical part
+        let uf = u.columns(0, rf).into_owned();
+        let gm = DMatrix::from_fn(rows, rf, |i, c| g[i * rf + c]);
+        let gm = &gm - &uf * (uf.transpose() * &gm);
+        let g = DVector::from_fn(nparam, |p, _| gm[(p / rf, p % rf)]);
+        let uut = &uf * uf.transpose();
+        for i in 0..rows {
+            for i2 in 0..rows {
+                let x = scale * uut[(i, i2)];
                 for c in 0..rf {
-                    g[ia * rf + c] += e * vj[c];
-                }
-                for (b, &ib) in orows.iter().enumerate() {
-                    let pab = p_perp[(a, b)];
-                    if pab == 0.0 {
-                        continue;
-                    }
-                    for c in 0..rf {
-                        let row = ia * rf + c;
-                        for d in 0..rf {
-                            h[(row, ib * rf + d)] += pab * vv[c * r + d];
-                        }
-                    }
+                    h[(i * rf + c, i2 * rf + c)] += x;
                 }
             }
         }
-        let scale = (0..nparam).map(|i| h[(i, i)]).sum::<f64>() / nparam as f64;
-        let scale = if scale > 0.0 { scale } else { 1.0 };
         // damped step, raising λ until the cost goes down
-        let mut accepted = false;
+        let mut accepted = None;
+        // H is symmetric: its storage order is also row-major
+        let hs = h.as_slice();
         while lambda < 1e12 {
-            let mut hd = h.clone();
+            let mut hd = hs.to_vec();
             for i in 0..nparam {
-                hd[(i, i)] += lambda * scale;
+                hd[i * nparam + i] += lambda * scale;
             }
-            let Some(ch) = hd.cholesky() else {
+            let Some(ch) = Cholesky::new(&hd, nparam) else {
                 lambda *= 10.0;
                 continue;
             };
-            let delta = ch.solve(&g);
-            let u_new =
-                &u + DMatrix::from_fn(rows, r, |i, c| if c < rf { delta[i * rf + c] } else { 0.0 });
-            if let Some((v_new, cost_new)) = solve_v(m, pat, &u_new, false)
+            let delta = ch.solve(g.as_slice());
+            let u_new = orthonormalize(
+                &u + DMatrix::from_fn(rows, r, |i, c| if c < rf { delta[i * rf + c] } else { 0.0 }),
+                rf,
+            );
+            if let Some((_, cost_new)) = solve_v(m, pat, &u_new, rf, mu)
                 && cost_new < cost
             {
-                let decrease = (cost - cost_new) / cost.max(f64::MIN_POSITIVE);
-                u = if affine {
-                    u_new
-                } else {
-                    orthonormalize(u_new, false)
-                };
-                // V for the orthonormalized U (same cost up to rounding)
-                match solve_v(m, pat, &u, false) {
-                    Some((v2, c2)) => {
-                        v = v2;
-                        cost = c2;
-                    }
-                    None => {
-                        v = v_new;
-                        cost = cost_new;
-                    }
-                }
+                accepted = Some((
+                    u_new,
+                    (cost - cost_new) / cost.max(f64::MIN_POSITIVE),
+                    cost_new,
+                ));
                 lambda = (lambda * 0.1).max(1e-12);
-                accepted = true;
-                if decrease < params.tolerance {
-                    converged = true;
-                }
                 break;
             }
             lambda *= 10.0;
         }
-        if !accepted {
-            // no descent direction left at machine precision: a (local) minimum
-            converged = true;
-            break;
-        }
-        if converged || cost <= 1e-28 * observed as f64 {
-            converged = true;
-            break;
+        let small = match accepted {
+            Some((u_new, decrease, cost_new)) => {
+                u = u_new;
+                decrease
+                    < if mu > 0.0 {
+                        params.ridge_stage_tolerance
+                    } else {
+                        params.tolerance
+                    }
+                    || cost_new <= 1e-28 * observed as f64
+            }
+            None => true, // no descent direction at machine precision: a (local) minimum
+        };
+        if small {
+            if mu > 0.0 {
+                rho *= params.ridge_decay;
+                mu = if rho < params.ridge_end {
+                    0.0
+                } else {
+                    rho * fill
+                };
+            } else {
+                converged = true;
+                break;
+            }
         }
     }
+    let Some((v, cost)) = solve_v(m, pat, &u, rf, 0.0) else {
+        return fail(it);
+    };
     let rms = (cost / observed as f64).sqrt();
     (
         RestartOutcome {
@@ -480,6 +668,50 @@ fn solve_from(
         u,
         v,
     )
+}
+
+/// Dense Cholesky `A = L Lᵀ` of a symmetric positive definite n × n matrix by faer
+/// (sequential: the same rounding on any number of threads); `None` when it is not
+/// numerically positive definite. nalgebra's column-oriented factorization took 40 % of a
+/// restart's time at 288 unknowns.
+struct Cholesky {
+    l: faer::Mat<f64>,
+}
+
+impl Cholesky {
+    fn new(a: &[f64], n: usize) -> Option<Self> {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::cholesky::llt::factor;
+        let mut l = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
+        let mut buf = MemBuffer::new(factor::cholesky_in_place_scratch::<f64>(
+            n,
+            faer::Par::Seq,
+            Default::default(),
+        ));
+        factor::cholesky_in_place(
+            l.as_mut(),
+            Default::default(),
+            faer::Par::Seq,
+            MemStack::new(&mut buf),
+            Default::default(),
+        )
+        .ok()?;
+        Some(Self { l })
+    }
+
+    fn solve(&self, b: &[f64]) -> Vec<f64> {
+        use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+        let n = b.len();
+        let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
+        let mut buf = MemBuffer::new(StackReq::empty());
+        faer::linalg::cholesky::llt::solve::solve_in_place(
+            self.l.as_ref(),
+            x.as_mut(),
+            faer::Par::Seq,
+            MemStack::new(&mut buf),
+        );
+        (0..n).map(|i| x[(i, 0)]).collect()
+    }
 }
 
 /// Fills the holes of one rigid body's 2F × P matrix (interleaved u/v rows) with the affine
