@@ -1,5 +1,7 @@
 //! Times the missing-data solver on a planted 72 × 319 rank-4 matrix, 70 % missing, σ = 1:
-//! `cargo run --release -p asfm-factor --example low_rank_timing -- [restarts]`.
+//! `cargo run --release -p asfm-factor --example low_rank_timing -- [restarts]`. The
+//! environment variables `RIDGE_START`, `RIDGE_DECAY`, `RIDGE_END`, `RIDGE_STAGE_TOL` and
+//! `MAX_ITER` override the solver's parameters.
 use asfm_factor::{LowRankParams, MatrixWithMask, low_rank_missing};
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
@@ -27,10 +29,10 @@ fn main() {
             }
         }
     }
-    let params = LowRankParams {
+    let params = with_env(LowRankParams {
         restarts,
         ..LowRankParams::default()
-    };
+    });
     let t0 = std::time::Instant::now();
     let rep = low_rank_missing(&m, rank, &params).unwrap();
     let dt = t0.elapsed().as_secs_f64();
@@ -45,10 +47,10 @@ fn main() {
         rayon::current_num_threads(),
         iters
     );
-    let one = LowRankParams {
+    let one = with_env(LowRankParams {
         restarts: 1,
         ..LowRankParams::default()
-    };
+    });
     let t1 = std::time::Instant::now();
     let r1 = low_rank_missing(&m, rank, &one).unwrap();
     println!(
@@ -56,4 +58,25 @@ fn main() {
         t1.elapsed().as_secs_f64(),
         r1.outcomes[0].iterations
     );
+}
+
+/// The parameters with the environment's overrides.
+fn with_env(mut p: LowRankParams) -> LowRankParams {
+    let get = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+    if let Some(x) = get("RIDGE_START") {
+        p.ridge_start = x;
+    }
+    if let Some(x) = get("RIDGE_DECAY") {
+        p.ridge_decay = x;
+    }
+    if let Some(x) = get("RIDGE_END") {
+        p.ridge_end = x;
+    }
+    if let Some(x) = get("RIDGE_STAGE_TOL") {
+        p.ridge_stage_tolerance = x;
+    }
+    if let Some(x) = get("MAX_ITER") {
+        p.max_iterations = x as usize;
+    }
+    p
 }

@@ -12,7 +12,7 @@
 //! |---|---|---|
 //! | [`tk`] | Tomasi-Kanade: registration, rank-3 SVD (faer), metric upgrade `G l = b`, `L = A Aᵀ`; the homogeneous rank-4 form | seed 000 eqs. 2-11, 26-36 |
 //! | [`multibody`] | shape interaction matrix `Q = V Vᵀ`, grouping, rank per body | seed 000 eqs. 2, 13; Costeira-Kanade |
-//! | [`lowrank`] | rank-r factorization with missing data: damped variable projection, restarts | Wiberg family (Okatani-Deguchi, Hong-Fitzgibbon) |
+//! | [`lowrank`] | rank-r factorization with missing data: damped variable projection with a ridge continuation, restarts | Wiberg family (Okatani-Deguchi, Hong-Fitzgibbon) |
 //! | [`planted`] | planted missing-data problems with track-shaped (banded) masks, for tests and benches | — |
 //! | [`hierarchy`] | hierarchical factorization of a kinematic tree, linked-ends `a_t`, joint angles, 1-/2-DOF projection | seed 000 sec. 4, eqs. 14-25 |
 //! | [`refine`] | articulated weak-perspective bundle adjustment after the hierarchy (ours) | — |
@@ -30,7 +30,10 @@
 //! eigenvalues below `1e-9 λ_max` are clamped (flagged in the result); the gauge puts frame 0's
 //! camera rows on x and y. Multibody grouping is by connected components of `|Q| > τ max|Q|`
 //! (exact on noise-free data; noisy data is the segment stage's job). The missing-data solver
-//! uses the Kaufman-approximate VarPro Jacobian with Levenberg-Marquardt damping. The hand's
+//! uses the Kaufman-approximate VarPro Jacobian with Levenberg-Marquardt damping, horizontal
+//! steps on orthonormal U and a ridge continuation `μ ‖V‖²`, μ → 0, from every random start
+//! (which takes track-shaped masks from about 60-90 % of random starts at the best optimum to
+//! all of them; see [`lowrank`]). The hand's
 //! anatomical frames come from the calibrated hand model (see [`hierarchy`]); in the
 //! hierarchy every part's orthonormality upgrade takes the root's per-frame scale as the known
 //! right-hand side of seed 000 eqs. 30-31 (all parts share the frame's weak-perspective scale);

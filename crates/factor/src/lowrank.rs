@@ -399,7 +399,9 @@ fn column_fit(
         s.diag.push(alpha);
     }
     let big = s.diag.iter().fold(0.0f64, |b, x| b.max(x.abs()));
-    if big.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || s.diag.iter().any(|x| x.abs() <= 1e-10 * big) {
+    if big.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+        || s.diag.iter().any(|x| x.abs() <= 1e-10 * big)
+    {
         return None;
     }
     // back substitution R v = (Qᵀ rhs)[..r]; R above the diagonal is left in `a`
@@ -509,7 +511,9 @@ fn normal_equations(
             for c in 0..rf {
                 g[ia * rf + c] += e * vj[c];
             }
-            for (b, &ib) in orows.iter().enumerate() {
+            // the lower block triangle only (rows are sorted: b ≤ a means ib ≤ ia), mirrored
+            // below
+            for (b, &ib) in orows.iter().enumerate().take(a + 1) {
                 // (P_j)_ab = δ_ab − (Q_top Q_topᵀ)_ab
                 let qq: f64 = (0..r).map(|c| q[a * r + c] * q[b * r + c]).sum();
                 let pab = if a == b { 1.0 } else { 0.0 } - qq;
@@ -518,6 +522,16 @@ fn normal_equations(
                     for d in 0..rf {
                         h[(row, ib * rf + d)] += pab * vv[c * rf + d];
                     }
+                }
+            }
+        }
+    }
+    // the diagonal blocks were filled whole; mirror the strictly lower blocks
+    for i in 0..rows {
+        for i2 in 0..i {
+            for c in 0..rf {
+                for d in 0..rf {
+                    h[(i2 * rf + d, i * rf + c)] = h[(i * rf + c, i2 * rf + d)];
                 }
             }
         }
@@ -563,6 +577,9 @@ fn solve_from(
         )
     };
     let mut u = orthonormalize(u0, rf);
+    // the damped system, reused from trial to trial (a fresh 288² allocation per trial cost
+    // 7 % of the time in page faults)
+    let mut hd = faer::Mat::<f64>::zeros(nparam, nparam);
     // ridge continuation: μ = ρ · fill, ρ from `ridge_start` down by `ridge_decay` per stage
     // until below `ridge_end`, then the plain cost (μ = 0)
     let fill = observed as f64 / (m.nrows() * m.ncols()) as f64;
@@ -599,18 +616,16 @@ fn solve_from(
         }
         // damped step, raising λ until the cost goes down
         let mut accepted = None;
-        // H is symmetric: its storage order is also row-major
-        let hs = h.as_slice();
         while lambda < 1e12 {
-            let mut hd = hs.to_vec();
-            for i in 0..nparam {
-                hd[i * nparam + i] += lambda * scale;
+            for c in 0..nparam {
+                hd.col_as_slice_mut(c)
+                    .copy_from_slice(&h.as_slice()[c * nparam..(c + 1) * nparam]);
+                hd[(c, c)] += lambda * scale;
             }
-            let Some(ch) = Cholesky::new(&hd, nparam) else {
+            let Some(delta) = cholesky_solve(&mut hd, g.as_slice()) else {
                 lambda *= 10.0;
                 continue;
             };
-            let delta = ch.solve(g.as_slice());
             let u_new = orthonormalize(
                 &u + DMatrix::from_fn(rows, r, |i, c| if c < rf { delta[i * rf + c] } else { 0.0 }),
                 rf,
@@ -670,48 +685,36 @@ fn solve_from(
     )
 }
 
-/// Dense Cholesky `A = L Lᵀ` of a symmetric positive definite n × n matrix by faer
-/// (sequential: the same rounding on any number of threads); `None` when it is not
-/// numerically positive definite. nalgebra's column-oriented factorization took 40 % of a
-/// restart's time at 288 unknowns.
-struct Cholesky {
-    l: faer::Mat<f64>,
-}
-
-impl Cholesky {
-    fn new(a: &[f64], n: usize) -> Option<Self> {
-        use faer::dyn_stack::{MemBuffer, MemStack};
-        use faer::linalg::cholesky::llt::factor;
-        let mut l = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
-        let mut buf = MemBuffer::new(factor::cholesky_in_place_scratch::<f64>(
-            n,
-            faer::Par::Seq,
-            Default::default(),
-        ));
-        factor::cholesky_in_place(
-            l.as_mut(),
-            Default::default(),
-            faer::Par::Seq,
-            MemStack::new(&mut buf),
-            Default::default(),
-        )
-        .ok()?;
-        Some(Self { l })
-    }
-
-    fn solve(&self, b: &[f64]) -> Vec<f64> {
-        use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-        let n = b.len();
-        let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
-        let mut buf = MemBuffer::new(StackReq::empty());
-        faer::linalg::cholesky::llt::solve::solve_in_place(
-            self.l.as_ref(),
-            x.as_mut(),
-            faer::Par::Seq,
-            MemStack::new(&mut buf),
-        );
-        (0..n).map(|i| x[(i, 0)]).collect()
-    }
+/// Solves `A x = b` for a symmetric positive definite `A` by a dense Cholesky factorization
+/// `A = L Lᵀ` in place (faer, sequential: the same rounding on any number of threads; the
+/// lower triangle is read); `None` when `A` is not numerically positive definite. nalgebra's
+/// column-oriented factorization took 40 % of a restart's time at 288 unknowns.
+fn cholesky_solve(a: &mut faer::Mat<f64>, b: &[f64]) -> Option<Vec<f64>> {
+    use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+    use faer::linalg::cholesky::llt::{factor, solve};
+    let n = b.len();
+    let mut buf = MemBuffer::new(factor::cholesky_in_place_scratch::<f64>(
+        n,
+        faer::Par::Seq,
+        Default::default(),
+    ));
+    factor::cholesky_in_place(
+        a.as_mut(),
+        Default::default(),
+        faer::Par::Seq,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .ok()?;
+    let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| b[i]);
+    let mut buf = MemBuffer::new(StackReq::empty());
+    solve::solve_in_place(
+        a.as_ref(),
+        x.as_mut(),
+        faer::Par::Seq,
+        MemStack::new(&mut buf),
+    );
+    Some(x.col_as_slice(0).to_vec())
 }
 
 /// Fills the holes of one rigid body's 2F × P matrix (interleaved u/v rows) with the affine
@@ -784,6 +787,43 @@ mod tests {
         }
         let e = low_rank_missing(&m2, 2, &LowRankParams::default()).unwrap_err();
         assert!(e.to_string().contains("column 4"), "{e}");
+    }
+
+    #[test]
+    fn bad_ridge_params_are_named() {
+        for (p, field) in [
+            (
+                LowRankParams {
+                    ridge_start: -1.0,
+                    ..LowRankParams::default()
+                },
+                "ridge_start",
+            ),
+            (
+                LowRankParams {
+                    ridge_decay: 1.0,
+                    ..LowRankParams::default()
+                },
+                "ridge_decay",
+            ),
+            (
+                LowRankParams {
+                    ridge_end: 0.0,
+                    ..LowRankParams::default()
+                },
+                "ridge_end",
+            ),
+            (
+                LowRankParams {
+                    ridge_stage_tolerance: f64::NAN,
+                    ..LowRankParams::default()
+                },
+                "ridge_stage_tolerance",
+            ),
+        ] {
+            let e = p.validate().unwrap_err();
+            assert!(e.to_string().contains(field), "{e}");
+        }
     }
 
     #[test]

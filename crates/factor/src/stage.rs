@@ -10,7 +10,10 @@ use asfm_types::{Factorization, Observations, Progress, SegmentFactorization, Se
 use nalgebra::DMatrix;
 
 /// Bump when the output changes for the same input.
-pub const STAGE_VERSION: u32 = 1;
+///
+/// 2: the missing-data fill (issue 24) runs the ridge continuation of [`crate::lowrank`],
+/// with 500 iterations per restart by default (was 200).
+pub const STAGE_VERSION: u32 = 2;
 
 /// The artifacts the factor stage reads.
 #[derive(Debug, Clone, Copy)]
@@ -37,7 +40,7 @@ pub struct Params {
     pub rank_tol: f64,
     /// Restarts of the missing-data solver for segments with holes (default 5; ≥ 1).
     pub restarts: usize,
-    /// Iterations per restart of the missing-data solver (default 200; ≥ 1).
+    /// Iterations per restart of the missing-data solver (default 500; ≥ 1).
     pub max_iterations: usize,
     /// Seed of the restarts (default 0).
     pub seed: u64,
@@ -51,7 +54,7 @@ impl Default for Params {
             min_track_frames: 3,
             rank_tol: 1e-6,
             restarts: 5,
-            max_iterations: 200,
+            max_iterations: 500,
             seed: 0,
         }
     }

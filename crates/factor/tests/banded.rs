@@ -62,8 +62,10 @@ fn check(pl: &PlantedTracks, rep: &LowRankReport, min_share: f64, max_sin: f64) 
     );
 }
 
-/// 72 × 600, 9 % fill: the solver before issue 24 (plain damped RW2 from the random start)
-/// reached the best optimum from 4 of these 10 starts; the ridge continuation from all.
+/// 72 × 600, 9 % fill (fewer tracks than the issue's 5 000: fewer runs link each window of
+/// frames, a harder problem). Measured on these 10 starts: the solver before issue 24 (plain
+/// damped RW2, normal-equation column fits) reached the best optimum from 5, the new one
+/// without its ridge continuation (`ridge_start = 0`) from 7, with it from all 10.
 #[test]
 fn banded_72x600_9pct_fill_is_reached_from_90pct_of_random_starts() {
     let pl = banded_tracks(&BandedParams {
@@ -73,11 +75,10 @@ fn banded_72x600_9pct_fill_is_reached_from_90pct_of_random_starts() {
     })
     .unwrap();
     let rep = solve(&pl, 10, SMALL_SEED);
-    // measured: sin 0.073 (4.2°)
     check(&pl, &rep, 0.9, 0.15);
 }
 
-const SMALL_SEED: u64 = 3;
+const SMALL_SEED: u64 = 5;
 
 /// The issue's case, 72 × 5 000 at 9 % fill, 20 random starts (about a minute on one core in
 /// release): `cargo test --release -p asfm-factor --test banded -- --ignored --nocapture`.
@@ -90,4 +91,28 @@ fn banded_72x5000_9pct_fill_is_reached_from_95pct_of_random_starts() {
     let per_start = t0.elapsed().as_secs_f64() * rayon::current_num_threads().min(20) as f64 / 20.0;
     eprintln!("{per_start:.2} s per start (one core per start)");
     check(&pl, &rep, 0.95, 0.05);
+}
+
+/// Same seed, same result on one thread and on two (faer runs sequentially inside a restart).
+#[test]
+fn banded_restarts_are_the_same_on_one_and_two_threads() {
+    let pl = banded_tracks(&BandedParams {
+        tracks: 600,
+        seed: 9,
+        ..BandedParams::default()
+    })
+    .unwrap();
+    let params = LowRankParams {
+        restarts: 2,
+        seed: 9,
+        ..LowRankParams::default()
+    };
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| low_rank_missing(&pl.observed, 4, &params).unwrap())
+    };
+    assert_eq!(run(1), run(2));
 }
