@@ -18,10 +18,12 @@
 //! random starts. Each stage k minimizes the ridge-regularized reduced cost
 //! `φ_μ(U) = Σ_j min_v ‖m_j − U_j v‖² + μ ‖v‖²`, `v_j = (U_jᵀ U_j + μ I)⁻¹ U_jᵀ m_j`, on
 //! orthonormal U (there `μ ‖V‖² = μ ‖U Vᵀ‖²_F`), from the previous stage's U, with
-//! `μ = ρ_k · fill`, `ρ_k = ρ₀ · decay^k`, and the plain `φ = φ_0` once `ρ_k < ρ_end`. Large μ
-//! tends to the zero-filled PCA (`max tr(Uᵀ Σ_j m̃_j m̃_jᵀ U)`, no spurious minima); small μ
-//! bounds `‖v_j‖` of the columns whose `U_j` is nearly singular, which dominate the plain cost's
-//! landscape away from the optimum. The same RW2 approximation holds with
+//! `μ = ρ_k · fill`, `ρ_k = ρ₀ · decay^k`, and the plain `φ = φ_0` once `ρ_k < ρ_end`. The
+//! ridge bounds `‖v_j‖` of the columns whose `U_j` is nearly singular, which dominate the plain
+//! cost's landscape away from the optimum. It must stay moderate (ρ₀ ≈ 1: μ about the mean
+//! eigenvalue of `U_jᵀ U_j`): for large μ, `φ_μ` tends to the zero-filled PCA
+//! (`max tr(Uᵀ Σ_j m̃_j m̃_jᵀ U)`), whose basin was a wrong minimum on one planted banded
+//! problem (ρ₀ = 10 sent 12 of 20 starts there). The same RW2 approximation holds with
 //! `P_j = I − U_j (U_jᵀ U_j + μ I)⁻¹ U_jᵀ` (the top-left block of the augmented projector of
 //! `[U_j; √μ I]`). Every column is solved by Householder QR of `[U_j; √μ I]`, accurate when
 //! `U_j` is ill-conditioned (the normal equations square its condition number and gave a
