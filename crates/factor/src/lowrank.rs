@@ -20,7 +20,7 @@
 //! orthonormal U (there `μ ‖V‖² = μ ‖U Vᵀ‖²_F`), from the previous stage's U, with
 //! `μ = ρ_k · fill`, `ρ_k = ρ₀ · decay^k`, and the plain `φ = φ_0` once `ρ_k < ρ_end`. The
 //! ridge bounds `‖v_j‖` of the columns whose `U_j` is nearly singular, which dominate the plain
-//! cost's landscape away from the optimum. It must stay moderate (ρ₀ ≈ 1: μ about the mean
+//! cost's landscape away from the optimum. It must stay moderate (ρ₀ = 2: μ about twice the mean
 //! eigenvalue of `U_jᵀ U_j`): for large μ, `φ_μ` tends to the zero-filled PCA
 //! (`max tr(Uᵀ Σ_j m̃_j m̃_jᵀ U)`), whose basin was a wrong minimum on one planted banded
 //! problem (ρ₀ = 10 sent 12 of 20 starts there). The same RW2 approximation holds with
@@ -58,7 +58,7 @@ pub struct LowRankParams {
     pub agree_tol: f64,
     /// Seed of the restarts (default 0).
     pub seed: u64,
-    /// First ridge `ρ₀` of the continuation (default 1; ≥ 0, 0 = no continuation, the plain
+    /// First ridge `ρ₀` of the continuation (default 2; ≥ 0, 0 = no continuation, the plain
     /// damped RW2 from the random start). The ridge on the eliminated side is
     /// `μ = ρ · fill`, `fill = n_obs / (m n)`: for orthonormal U that is the mean eigenvalue of
     /// a column's `U_jᵀ U_j`, so ρ is free of the data's units and of the matrix size.
@@ -80,7 +80,7 @@ impl Default for LowRankParams {
             tolerance: 1e-10,
             agree_tol: 1e-6,
             seed: 0,
-            ridge_start: 1.0,
+            ridge_start: 2.0,
             ridge_decay: 0.1,
             ridge_end: 1e-6,
             ridge_stage_tolerance: 1e-4,
