@@ -14,7 +14,7 @@
 //! projection constraint) and the trial point is the retraction `qf(U + Δ)` (thin QR).
 //!
 //! **Ridge continuation (issue 24).** On track-shaped masks (each column seen in one run of
-//! consecutive frames) the plain method falls into wrong minima from a third or more of the
+//! consecutive frames) the plain method falls into wrong minima from 5-50 % of the
 //! random starts. Each stage k minimizes the ridge-regularized reduced cost
 //! `φ_μ(U) = Σ_j min_v ‖m_j − U_j v‖² + μ ‖v‖²`, `v_j = (U_jᵀ U_j + μ I)⁻¹ U_jᵀ m_j`, on
 //! orthonormal U (there `μ ‖V‖² = μ ‖U Vᵀ‖²_F`), from the previous stage's U, with
