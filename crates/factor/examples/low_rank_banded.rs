@@ -9,6 +9,10 @@
 use asfm_factor::planted::{BandedParams, banded_tracks};
 use asfm_factor::{LowRankParams, low_rank_missing};
 
+#[path = "common/mod.rs"]
+mod common;
+use common::with_env;
+
 fn main() {
     let arg = |k: usize| std::env::args().nth(k).and_then(|s| s.parse::<u64>().ok());
     let tracks = arg(1).unwrap_or(5000) as usize;
@@ -67,25 +71,4 @@ fn main() {
         .collect();
     rms.truncate(60);
     println!("rms/iterations per start: {}", rms.join(" "));
-}
-
-/// The parameters with the environment's overrides.
-fn with_env(mut p: LowRankParams) -> LowRankParams {
-    let get = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
-    if let Some(x) = get("RIDGE_START") {
-        p.ridge_start = x;
-    }
-    if let Some(x) = get("RIDGE_DECAY") {
-        p.ridge_decay = x;
-    }
-    if let Some(x) = get("RIDGE_END") {
-        p.ridge_end = x;
-    }
-    if let Some(x) = get("RIDGE_STAGE_TOL") {
-        p.ridge_stage_tolerance = x;
-    }
-    if let Some(x) = get("MAX_ITER") {
-        p.max_iterations = x as usize;
-    }
-    p
 }

@@ -8,6 +8,10 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+#[path = "common/mod.rs"]
+mod common;
+use common::with_env;
+
 fn main() {
     let restarts: usize = std::env::args()
         .nth(1)
@@ -58,25 +62,4 @@ fn main() {
         t1.elapsed().as_secs_f64(),
         r1.outcomes[0].iterations
     );
-}
-
-/// The parameters with the environment's overrides.
-fn with_env(mut p: LowRankParams) -> LowRankParams {
-    let get = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
-    if let Some(x) = get("RIDGE_START") {
-        p.ridge_start = x;
-    }
-    if let Some(x) = get("RIDGE_DECAY") {
-        p.ridge_decay = x;
-    }
-    if let Some(x) = get("RIDGE_END") {
-        p.ridge_end = x;
-    }
-    if let Some(x) = get("RIDGE_STAGE_TOL") {
-        p.ridge_stage_tolerance = x;
-    }
-    if let Some(x) = get("MAX_ITER") {
-        p.max_iterations = x as usize;
-    }
-    p
 }

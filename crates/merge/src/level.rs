@@ -83,36 +83,63 @@ impl Level {
 /// fixed in the world when either side is. `+∞` when the side's own fit has no residual
 /// degrees of freedom left to compare with (its own cost is then no evidence of anything).
 pub fn derived_level(side: &SideCounts, other: &SideCounts, alpha: f64) -> Level {
-    let none = Level {
-        expected: 1.0,
-        level: f64::INFINITY,
+    let Some(own) = own_fit(side) else {
+        return Level {
+            expected: 1.0,
+            level: f64::INFINITY,
+        };
     };
-    if side.points == 0 || side.sightings == 0 {
-        return none;
-    }
-    let union_fixed = side.fixed || other.fixed;
-    let point_lev = 1.5 / side.per_point();
-    let own_pose_lev = if side.fixed {
-        0.0
-    } else {
-        3.0 / side.per_frame()
-    };
-    let union_pose_lev = if union_fixed {
+    let union_pose_lev = if side.fixed || other.fixed {
         0.0
     } else {
         3.0 / (side.per_frame() + other.per_frame())
     };
-    let own_free = 1.0 - point_lev - own_pose_lev;
-    if own_free <= 0.0 {
-        return none;
-    }
-    let rho = (1.0 - point_lev - union_pose_lev) / own_free;
-    let dof = 2.0 * side.per_point() * own_free;
-    let spread = MEDIAN_SPREAD * (2.0 / dof).sqrt() / (side.points as f64).sqrt();
+    let rho = (1.0 - own.point_lev - union_pose_lev) / own.free;
     Level {
         expected: rho,
-        level: rho * (1.0 + asfm_types::stats::normal_quantile_upper(alpha) * spread),
+        level: rho * own.widening(alpha),
     }
+}
+
+/// What a side's own rigid fit leaves of its residuals, shared by [`derived_level`] and
+/// [`fit_level`].
+struct OwnFit {
+    /// The point unknowns' share of a sighting's residual, `3 / (2 n_p)`.
+    point_lev: f64,
+    /// `1 − h`: the share of a sighting's squared residual the own fit leaves.
+    free: f64,
+    /// The relative standard deviation of the median of the side's per-point mean squares.
+    spread: f64,
+}
+
+impl OwnFit {
+    /// The factor `1 + z_α × spread` of a one-sided level at significance `alpha`.
+    fn widening(&self, alpha: f64) -> f64 {
+        1.0 + asfm_types::stats::normal_quantile_upper(alpha) * self.spread
+    }
+}
+
+/// The side's own-fit shares; `None` when it has no point, no sighting or no residual freedom.
+fn own_fit(side: &SideCounts) -> Option<OwnFit> {
+    if side.points == 0 || side.sightings == 0 {
+        return None;
+    }
+    let point_lev = 1.5 / side.per_point();
+    let pose_lev = if side.fixed {
+        0.0
+    } else {
+        3.0 / side.per_frame()
+    };
+    let free = 1.0 - point_lev - pose_lev;
+    if free <= 0.0 {
+        return None;
+    }
+    let dof = 2.0 * side.per_point() * free;
+    Some(OwnFit {
+        point_lev,
+        free,
+        spread: MEDIAN_SPREAD * (2.0 / dof).sqrt() / (side.points as f64).sqrt(),
+    })
 }
 
 /// The highest own cost (median over a side's points of the mean squared reprojection error
@@ -121,24 +148,9 @@ pub fn derived_level(side: &SideCounts, other: &SideCounts, alpha: f64) -> Level
 /// [`derived_level`]), with the same spread of a median as there at significance `alpha`.
 /// +∞ when the side has no residual freedom.
 pub fn fit_level(side: &SideCounts, noise_px: f64, alpha: f64) -> f64 {
-    if side.points == 0 || side.sightings == 0 {
-        return f64::INFINITY;
-    }
-    let pose_lev = if side.fixed {
-        0.0
-    } else {
-        3.0 / side.per_frame()
-    };
-    let own_free = 1.0 - 1.5 / side.per_point() - pose_lev;
-    if own_free <= 0.0 {
-        return f64::INFINITY;
-    }
-    let dof = 2.0 * side.per_point() * own_free;
-    let spread = MEDIAN_SPREAD * (2.0 / dof).sqrt() / (side.points as f64).sqrt();
-    2.0 * noise_px
-        * noise_px
-        * own_free
-        * (1.0 + asfm_types::stats::normal_quantile_upper(alpha) * spread)
+    own_fit(side).map_or(f64::INFINITY, |own| {
+        2.0 * noise_px * noise_px * own.free * own.widening(alpha)
+    })
 }
 
 #[cfg(test)]

@@ -82,6 +82,40 @@ fn fitted_at_noise(c: &Component, fitter: &dyn Fitter, params: &Params) -> bool 
     c.cost <= crate::level::fit_level(&counts, noise, params.merge_alpha)
 }
 
+/// Whether the per-side test runs at its derived level (`merge_cost = per_side`,
+/// `gamma_c = "auto"`, the defaults): the starts, the refit band and the inherited rejections
+/// need it.
+fn uses_derived_level(params: &Params) -> bool {
+    params.gamma_c == PxLevel::Auto && params.merge_cost == MergeCost::PerSide
+}
+
+/// The log entry of a pair of round `round`, components `a` and `b` nominated by matrix `m`.
+fn trial_entry(
+    round: usize,
+    (a, b, m): (usize, usize, usize),
+    comps: &[Component],
+    cost_union: f64,
+    threshold: f64,
+    decision: MergeDecision,
+    basis: TrialBasis,
+) -> MergeTrial {
+    let (ca, cb) = (&comps[a], &comps[b]);
+    MergeTrial {
+        round: round as u32,
+        a,
+        b,
+        segments_a: ca.segments.clone(),
+        segments_b: cb.segments.clone(),
+        nominated_by: MATRIX_NAMES[m].to_string(),
+        cost_a: ca.cost,
+        cost_b: cb.cost,
+        cost_union,
+        threshold,
+        decision,
+        basis,
+    }
+}
+
 fn union_sorted(a: &[usize], b: &[usize]) -> Vec<usize> {
     let mut v: Vec<usize> = a.iter().chain(b).copied().collect();
     v.sort_unstable();
@@ -246,7 +280,7 @@ fn try_union(
 ) -> TrialResult {
     let (ca, cb) = (&comps[a], &comps[b]);
     let fixed = ca.fixed || cb.fixed;
-    let derived = params.gamma_c == PxLevel::Auto && params.merge_cost == MergeCost::PerSide;
+    let derived = uses_derived_level(params);
     let result = |body, decision: (f64, f64, f64), start, basis| TrialResult {
         a,
         b,
@@ -411,7 +445,7 @@ pub fn merge_with(
     let initial_bodies: Vec<&RigidBody> = comps.iter().map(|c| &c.body).collect();
     let max_gap = point_spacing(&initial_bodies)
         .map_or(f64::INFINITY, |spacing| params.max_gap_spacings * spacing);
-    let derived = params.gamma_c == PxLevel::Auto && params.merge_cost == MergeCost::PerSide;
+    let derived = uses_derived_level(params);
     let mut rounds_run = 0;
     for round in 0..params.max_rounds {
         rounds_run = round + 1;
@@ -446,20 +480,15 @@ pub fn merge_with(
                 None => todo.push((a, b, m)),
                 Some(r) => {
                     tried.insert((ca.segments.clone(), cb.segments.clone()));
-                    log.push(MergeTrial {
-                        round: round as u32,
-                        a,
-                        b,
-                        segments_a: ca.segments.clone(),
-                        segments_b: cb.segments.clone(),
-                        nominated_by: MATRIX_NAMES[m].to_string(),
-                        cost_a: ca.cost,
-                        cost_b: cb.cost,
-                        cost_union: r.ratio,
-                        threshold: r.level,
-                        decision: MergeDecision::Rejected,
-                        basis: TrialBasis::Inherited,
-                    });
+                    log.push(trial_entry(
+                        round,
+                        (a, b, m),
+                        &comps,
+                        r.ratio,
+                        r.level,
+                        MergeDecision::Rejected,
+                        TrialBasis::Inherited,
+                    ));
                 }
             }
         }
@@ -563,20 +592,15 @@ pub fn merge_with(
                     level: r.threshold,
                 });
             }
-            log.push(MergeTrial {
-                round: round as u32,
-                a: r.a,
-                b: r.b,
-                segments_a: ca.segments.clone(),
-                segments_b: cb.segments.clone(),
-                nominated_by: MATRIX_NAMES[r.matrix].to_string(),
-                cost_a: ca.cost,
-                cost_b: cb.cost,
-                cost_union: r.cost_union,
-                threshold: r.threshold,
+            log.push(trial_entry(
+                round,
+                (r.a, r.b, r.matrix),
+                &comps,
+                r.cost_union,
+                r.threshold,
                 decision,
-                basis: r.basis,
-            });
+                r.basis,
+            ));
         }
         if !accepted.iter().any(|x| *x) {
             break;
